@@ -1,0 +1,638 @@
+//! [`ArmChecker`]: FK plus collision queries from joint values, and motion validation.
+
+use nalgebra::Isometry3;
+use serde::{Deserialize, Serialize};
+use veer_kinematics::{JointKind, Robot};
+
+use crate::model::check_spheres;
+use crate::{
+    AllowedCollisionMatrix, CollisionError, ModelOptions, Result, RobotCollisionModel,
+    SelfCollision, Sphere,
+};
+
+/// The paper's collision margin δ (eq. 11), m.
+pub const DEFAULT_MARGIN_M: f64 = 0.01;
+
+/// Configuration of an [`ArmChecker`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CheckerConfig {
+    /// A state collides with a sphere when their signed distance is below this, m (default 0.01, paper eq. 11).
+    pub margin_m: f64,
+    /// Also check self-collision between links not allowed by the matrix (default `true`).
+    pub self_collision: bool,
+    /// Two links self-collide when their signed distance is below this, m (default 0).
+    pub self_margin_m: f64,
+    /// Most states the certified motion check evaluates before giving up as
+    /// [`MotionStatus::Undecided`] (default 10,000).
+    pub max_certified_states: usize,
+    /// How the collision model is built from the URDF.
+    pub model: ModelOptions,
+}
+
+impl Default for CheckerConfig {
+    fn default() -> Self {
+        Self {
+            margin_m: DEFAULT_MARGIN_M,
+            self_collision: true,
+            self_margin_m: 0.0,
+            max_certified_states: 10_000,
+            model: ModelOptions::default(),
+        }
+    }
+}
+
+/// Per-thread buffers for [`ArmChecker`] queries, so that no query allocates once warmed up.
+#[derive(Debug, Clone, Default)]
+pub struct Scratch {
+    poses: Vec<Isometry3<f64>>,
+    q: Vec<f64>,
+    values: Vec<f64>,
+    stack: Vec<(f64, usize, f64, usize)>,
+}
+
+impl Scratch {
+    /// The link poses of the last state evaluated (world_from_link).
+    pub fn poses(&self) -> &[Isometry3<f64>] {
+        &self.poses
+    }
+}
+
+/// Outcome of a motion check.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum MotionStatus {
+    /// The segment is free (certified, or at every checked state for the discrete check).
+    Valid,
+    /// A checked state on the segment collides.
+    Invalid,
+    /// The certified check ran out of its state budget (clearance too small to certify); treat as invalid.
+    Undecided,
+}
+
+/// Result of checking the straight joint-space segment between two states.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionCheck {
+    /// Valid, invalid or undecided.
+    pub status: MotionStatus,
+    /// Where a colliding state was found, as a fraction of the segment in [0, 1] (`None` unless invalid).
+    pub collision_fraction: Option<f64>,
+    /// For the certified check: `[0, certified_fraction]` is certified free (1 when valid).
+    /// For the discrete check: 1 when valid, else 0.
+    pub certified_fraction: f64,
+    /// Number of states evaluated.
+    pub states_checked: usize,
+}
+
+impl MotionCheck {
+    /// Whether the motion is accepted.
+    pub fn is_valid(&self) -> bool {
+        self.status == MotionStatus::Valid
+    }
+}
+
+/// A robot with its collision model, allowed-collision matrix and configuration: validity and
+/// motion checks straight from joint values. `Send + Sync`; use one [`Scratch`] per thread.
+///
+/// # The certified motion bound
+///
+/// For a joint step `Δq`, every point `x` of link `l` moves by at most
+/// `B_l(Δq) = Σ_j r_{j,l} |m_j Δq_{v(j)}|` over the joints `j` on the chain from the root to `l`,
+/// where `v(j)` is the joint's variable, `m_j` its mimic multiplier (1 otherwise), and
+/// `r_{j,l} = Σ_{j' after j on the chain} |t_{j'}| + |c_l| + ρ_l` for a revolute joint
+/// (`t_{j'}` the joint origins' offsets, `c_l`, `ρ_l` the link's bounding sphere in its frame:
+/// a bound, valid in every configuration, on the distance of any point of `l` from joint `j`'s
+/// axis), and `r_{j,l} = 1` for a prismatic joint. The bound holds at every point of a straight
+/// joint-space segment, so along `q(s) = q0 + s (q1 - q0)` the arm-sphere signed distance of
+/// link `l` changes by at most `M_l |s - s'|` with `M_l = B_l(q1 - q0)`, and a link pair's
+/// distance by at most `(M_a + M_b) |s - s'|`. An interval `[s_a, s_b]` whose end states have
+/// clearances (distance minus margin) `c_a, c_b > 0` is free when `M (s_b - s_a) < c_a + c_b`
+/// for every link and pair; otherwise it is bisected.
+#[derive(Debug, Clone)]
+pub struct ArmChecker {
+    robot: Robot,
+    model: RobotCollisionModel,
+    acm: AllowedCollisionMatrix,
+    config: CheckerConfig,
+    pairs: Vec<(usize, usize)>,
+    /// rates[l * dof + v]: displacement bound of link l per unit of variable v.
+    rates: Vec<f64>,
+}
+
+fn check_param(name: &'static str, value: f64, ok: bool, reason: &'static str) -> Result<()> {
+    if ok && value.is_finite() {
+        Ok(())
+    } else {
+        Err(CollisionError::InvalidParameter {
+            name,
+            value,
+            reason,
+        })
+    }
+}
+
+impl ArmChecker {
+    /// Builds the collision model from the robot's URDF; joint-adjacent links may touch.
+    pub fn new(robot: Robot, config: CheckerConfig) -> Result<Self> {
+        check_param("margin_m", config.margin_m, true, "must be finite")?;
+        check_param(
+            "self_margin_m",
+            config.self_margin_m,
+            true,
+            "must be finite",
+        )?;
+        let model = RobotCollisionModel::from_robot_with(&robot, &config.model)?;
+        let acm = AllowedCollisionMatrix::adjacent(&robot);
+        let rates = displacement_rates(&robot, &model);
+        let mut me = Self {
+            robot,
+            model,
+            acm,
+            config,
+            pairs: Vec::new(),
+            rates,
+        };
+        me.update_pairs();
+        Ok(me)
+    }
+
+    /// The built-in KUKA iiwa with the default configuration.
+    pub fn kuka_iiwa() -> Self {
+        #[allow(clippy::expect_used)]
+        Self::new(Robot::kuka_iiwa(), CheckerConfig::default())
+            .expect("the built-in iiwa has a valid collision model")
+    }
+
+    fn update_pairs(&mut self) {
+        let act = self.model.active_links();
+        self.pairs.clear();
+        for (i, &a) in act.iter().enumerate() {
+            for &b in &act[i + 1..] {
+                if !self.acm.is_allowed(a, b) {
+                    self.pairs.push((a, b));
+                }
+            }
+        }
+    }
+
+    /// The robot.
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+
+    /// The collision model.
+    pub fn model(&self) -> &RobotCollisionModel {
+        &self.model
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &CheckerConfig {
+        &self.config
+    }
+
+    /// The allowed-collision matrix.
+    pub fn acm(&self) -> &AllowedCollisionMatrix {
+        &self.acm
+    }
+
+    /// Replaces the allowed-collision matrix.
+    pub fn set_acm(&mut self, acm: AllowedCollisionMatrix) -> Result<()> {
+        self.model.check_acm(&acm)?;
+        self.acm = acm;
+        self.update_pairs();
+        Ok(())
+    }
+
+    /// Allows contact between two links by name.
+    pub fn allow(&mut self, a: &str, b: &str) -> Result<()> {
+        self.acm.allow(&self.model, a, b)?;
+        self.update_pairs();
+        Ok(())
+    }
+
+    /// Link pairs checked for self-collision.
+    pub fn self_collision_pairs(&self) -> &[(usize, usize)] {
+        &self.pairs
+    }
+
+    /// Bound on how far any point of link `link` moves for the joint step `dq` (m); see the type's docs.
+    pub fn displacement_bound_m(&self, link: usize, dq: &[f64]) -> Result<f64> {
+        self.robot.check_q(dq)?;
+        if link >= self.model.num_links() {
+            return Err(CollisionError::LinkOutOfRange {
+                index: link,
+                num_links: self.model.num_links(),
+            });
+        }
+        let dof = self.robot.dof();
+        Ok(self.rates[link * dof..(link + 1) * dof]
+            .iter()
+            .zip(dq)
+            .map(|(r, d)| r * d.abs())
+            .sum())
+    }
+
+    /// New buffers for this checker's queries.
+    pub fn scratch(&self) -> Scratch {
+        Scratch {
+            poses: vec![Isometry3::identity(); self.robot.num_links()],
+            q: vec![0.0; self.robot.dof()],
+            values: Vec::new(),
+            stack: Vec::new(),
+        }
+    }
+
+    fn fk(&self, q: &[f64], scratch: &mut Scratch) -> Result<()> {
+        self.robot.check_q(q)?;
+        if scratch.poses.len() != self.robot.num_links() {
+            scratch
+                .poses
+                .resize(self.robot.num_links(), Isometry3::identity());
+        }
+        self.robot.fk_unchecked(q, &mut scratch.poses);
+        Ok(())
+    }
+
+    /// FK, then the minimum signed distance between the arm and any sphere, m.
+    pub fn min_signed_distance(
+        &self,
+        q: &[f64],
+        spheres: &[Sphere],
+        scratch: &mut Scratch,
+    ) -> Result<f64> {
+        check_spheres(spheres)?;
+        self.fk(q, scratch)?;
+        Ok(self
+            .model
+            .min_signed_distance_unchecked(&scratch.poses, spheres))
+    }
+
+    /// FK, then for each sphere the minimum signed distance to the arm, into `out` (m).
+    pub fn per_sphere_min_signed_distance(
+        &self,
+        q: &[f64],
+        spheres: &[Sphere],
+        scratch: &mut Scratch,
+        out: &mut [f64],
+    ) -> Result<()> {
+        check_spheres(spheres)?;
+        if out.len() != spheres.len() {
+            return Err(CollisionError::WrongLength {
+                what: "out",
+                expected: spheres.len(),
+                got: out.len(),
+            });
+        }
+        self.fk(q, scratch)?;
+        self.model
+            .per_sphere_min_signed_distance_unchecked(&scratch.poses, spheres, out);
+        Ok(())
+    }
+
+    /// FK, then the nearest self-collision pair (checked pairs only), if any pair is checked.
+    pub fn min_self_distance(
+        &self,
+        q: &[f64],
+        scratch: &mut Scratch,
+    ) -> Result<Option<SelfCollision>> {
+        self.fk(q, scratch)?;
+        self.model
+            .min_self_distance_unchecked(&scratch.poses, &self.acm)
+    }
+
+    /// Whether the state is free: every sphere at least `margin_m` away (paper eq. 11) and, when
+    /// enabled, no checked link pair closer than `self_margin_m`.
+    pub fn is_valid(&self, q: &[f64], spheres: &[Sphere], scratch: &mut Scratch) -> Result<bool> {
+        check_spheres(spheres)?;
+        self.fk(q, scratch)?;
+        self.valid_at_poses(&scratch.poses, spheres)
+    }
+
+    fn valid_at_poses(&self, poses: &[Isometry3<f64>], spheres: &[Sphere]) -> Result<bool> {
+        if self.model.min_signed_distance_unchecked(poses, spheres) < self.config.margin_m {
+            return Ok(false);
+        }
+        if self.config.self_collision
+            && self
+                .model
+                .self_collision_unchecked(poses, &self.acm, self.config.self_margin_m)?
+                .is_some()
+        {
+            return Ok(false);
+        }
+        Ok(true)
+    }
+
+    /// Clearance of the state: the minimum signed distance to the spheres minus `margin_m`, and
+    /// (when enabled) the minimum self distance minus `self_margin_m`, whichever is smaller (m).
+    /// Positive means valid.
+    pub fn clearance(&self, q: &[f64], spheres: &[Sphere], scratch: &mut Scratch) -> Result<f64> {
+        check_spheres(spheres)?;
+        self.fk(q, scratch)?;
+        let mut c = self
+            .model
+            .min_signed_distance_unchecked(&scratch.poses, spheres)
+            - self.config.margin_m;
+        if self.config.self_collision {
+            if let Some(s) = self
+                .model
+                .min_self_distance_unchecked(&scratch.poses, &self.acm)?
+            {
+                c = c.min(s.signed_distance_m - self.config.self_margin_m);
+            }
+        }
+        Ok(c)
+    }
+
+    fn check_segment(&self, q0: &[f64], q1: &[f64], spheres: &[Sphere]) -> Result<()> {
+        self.robot.check_q(q0)?;
+        self.robot.check_q(q1)?;
+        check_spheres(spheres)
+    }
+
+    fn interpolate(q0: &[f64], q1: &[f64], s: f64, out: &mut Vec<f64>) {
+        out.clear();
+        out.extend(q0.iter().zip(q1).map(|(a, b)| a + (b - a) * s));
+    }
+
+    /// Validates the straight joint-space segment `q0 -> q1` at an explicit resolution, as OMPL's
+    /// discrete motion validator: the end state first, then intermediate states in bisection order,
+    /// with `n = ceil(max_j |q1_j - q0_j| / resolution_rad)` equal steps (so no two neighbouring
+    /// checked states differ by more than `resolution_rad` in any joint). The start state is assumed
+    /// valid (as in OMPL). Obstacles thinner than what the arm sweeps in one step can be missed:
+    /// use [`Self::check_motion_certified`] when that matters.
+    pub fn check_motion_discrete(
+        &self,
+        q0: &[f64],
+        q1: &[f64],
+        spheres: &[Sphere],
+        resolution_rad: f64,
+        scratch: &mut Scratch,
+    ) -> Result<MotionCheck> {
+        check_param(
+            "resolution_rad",
+            resolution_rad,
+            resolution_rad > 0.0,
+            "must be finite and > 0",
+        )?;
+        self.check_segment(q0, q1, spheres)?;
+        let max_step = q0
+            .iter()
+            .zip(q1)
+            .map(|(a, b)| (b - a).abs())
+            .fold(0.0, f64::max);
+        let steps = (max_step / resolution_rad).ceil();
+        if steps > 1.0e8 {
+            return Err(CollisionError::InvalidParameter {
+                name: "resolution_rad",
+                value: resolution_rad,
+                reason: "gives more than 1e8 states on this segment",
+            });
+        }
+        let n = (steps as usize).max(1);
+        let mut checked = 0;
+        let mut q = std::mem::take(&mut scratch.q);
+        let check_at = |i: usize, scratch: &mut Scratch, q: &mut Vec<f64>| -> Result<bool> {
+            Self::interpolate(q0, q1, i as f64 / n as f64, q);
+            self.robot.fk_unchecked(q, &mut scratch.poses);
+            self.valid_at_poses(&scratch.poses, spheres)
+        };
+        if scratch.poses.len() != self.robot.num_links() {
+            scratch
+                .poses
+                .resize(self.robot.num_links(), Isometry3::identity());
+        }
+        checked += 1;
+        let mut result = if check_at(n, scratch, &mut q)? {
+            None
+        } else {
+            Some(1.0)
+        };
+        if result.is_none() && n > 1 {
+            // Bisection order over the interior indices 1..n-1 (OMPL's queue of intervals).
+            let mut queue = std::collections::VecDeque::new();
+            queue.push_back((1usize, n - 1));
+            while let Some((lo, hi)) = queue.pop_front() {
+                let mid = (lo + hi) / 2;
+                checked += 1;
+                if !check_at(mid, scratch, &mut q)? {
+                    result = Some(mid as f64 / n as f64);
+                    break;
+                }
+                if lo < mid {
+                    queue.push_back((lo, mid - 1));
+                }
+                if mid < hi {
+                    queue.push_back((mid + 1, hi));
+                }
+            }
+        }
+        scratch.q = q;
+        Ok(match result {
+            None => MotionCheck {
+                status: MotionStatus::Valid,
+                collision_fraction: None,
+                certified_fraction: 1.0,
+                states_checked: checked,
+            },
+            Some(f) => MotionCheck {
+                status: MotionStatus::Invalid,
+                collision_fraction: Some(f),
+                certified_fraction: 0.0,
+                states_checked: checked,
+            },
+        })
+    }
+
+    /// Evaluates the constraint clearances at `q(s)` into the value arena; returns its index or
+    /// `None` when the state is invalid.
+    fn eval_state(
+        &self,
+        q0: &[f64],
+        q1: &[f64],
+        s: f64,
+        spheres: &[Sphere],
+        scratch: &mut Scratch,
+    ) -> Result<Option<usize>> {
+        let mut q = std::mem::take(&mut scratch.q);
+        Self::interpolate(q0, q1, s, &mut q);
+        self.robot.fk_unchecked(&q, &mut scratch.poses);
+        scratch.q = q;
+        let nl = self.model.num_links();
+        let base = scratch.values.len();
+        let np = if self.config.self_collision {
+            self.pairs.len()
+        } else {
+            0
+        };
+        scratch.values.resize(base + nl + np, f64::INFINITY);
+        let (poses, values) = (&scratch.poses, &mut scratch.values);
+        self.model
+            .per_link_min_unchecked(poses, spheres, &mut values[base..base + nl]);
+        let mut ok = true;
+        for v in &mut values[base..base + nl] {
+            *v -= self.config.margin_m;
+            ok &= *v > 0.0;
+        }
+        if ok && np > 0 {
+            for (k, &(a, b)) in self.pairs.iter().enumerate() {
+                let d =
+                    self.model.link_pair_lower_or_exact(poses, a, b)? - self.config.self_margin_m;
+                values[base + nl + k] = d;
+                ok &= d > 0.0;
+                if !ok {
+                    break;
+                }
+            }
+        }
+        Ok(ok.then_some(base))
+    }
+
+    /// Validates the straight joint-space segment `q0 -> q1` with certainty: accepted only when no
+    /// point of the arm can come within `margin_m` of a sphere (nor, when enabled, two checked
+    /// links within `self_margin_m` of each other) anywhere on the segment, using the clearance at
+    /// checked states and the displacement bound documented on [`ArmChecker`]. Both end states
+    /// are checked. Returns [`MotionStatus::Undecided`] after `max_certified_states` states.
+    pub fn check_motion_certified(
+        &self,
+        q0: &[f64],
+        q1: &[f64],
+        spheres: &[Sphere],
+        scratch: &mut Scratch,
+    ) -> Result<MotionCheck> {
+        self.check_segment(q0, q1, spheres)?;
+        if scratch.poses.len() != self.robot.num_links() {
+            scratch
+                .poses
+                .resize(self.robot.num_links(), Isometry3::identity());
+        }
+        let nl = self.model.num_links();
+        let dof = self.robot.dof();
+        // Rates per unit of s.
+        let mut rates = [0.0f64; 64];
+        let use_stack_rates = nl <= rates.len();
+        let mut rates_vec = Vec::new();
+        let rates: &mut [f64] = if use_stack_rates {
+            &mut rates[..nl]
+        } else {
+            rates_vec.resize(nl, 0.0);
+            &mut rates_vec
+        };
+        for (l, r) in rates.iter_mut().enumerate() {
+            *r = self.rates[l * dof..(l + 1) * dof]
+                .iter()
+                .zip(q0.iter().zip(q1))
+                .map(|(k, (a, b))| k * (b - a).abs())
+                .sum();
+        }
+        scratch.values.clear();
+        scratch.stack.clear();
+        let invalid = |f: f64, certified: f64, states: usize| MotionCheck {
+            status: MotionStatus::Invalid,
+            collision_fraction: Some(f),
+            certified_fraction: certified,
+            states_checked: states,
+        };
+        let Some(i0) = self.eval_state(q0, q1, 0.0, spheres, scratch)? else {
+            return Ok(invalid(0.0, 0.0, 1));
+        };
+        let Some(i1) = self.eval_state(q0, q1, 1.0, spheres, scratch)? else {
+            return Ok(invalid(1.0, 0.0, 2));
+        };
+        let mut states = 2;
+        let mut certified = 0.0;
+        scratch.stack.push((0.0, i0, 1.0, i1));
+        let np = if self.config.self_collision {
+            self.pairs.len()
+        } else {
+            0
+        };
+        while let Some((sa, ia, sb, ib)) = scratch.stack.pop() {
+            let ds = sb - sa;
+            let vals = &scratch.values;
+            let mut free = (0..nl).all(|l| rates[l] * ds < vals[ia + l] + vals[ib + l]);
+            if free && np > 0 {
+                free = self.pairs.iter().enumerate().all(|(k, &(a, b))| {
+                    (rates[a] + rates[b]) * ds < vals[ia + nl + k] + vals[ib + nl + k]
+                });
+            }
+            if free {
+                certified = sb;
+                continue;
+            }
+            if states >= self.config.max_certified_states {
+                return Ok(MotionCheck {
+                    status: MotionStatus::Undecided,
+                    collision_fraction: None,
+                    certified_fraction: certified,
+                    states_checked: states,
+                });
+            }
+            let sm = 0.5 * (sa + sb);
+            states += 1;
+            let Some(im) = self.eval_state(q0, q1, sm, spheres, scratch)? else {
+                return Ok(invalid(sm, certified, states));
+            };
+            // Left half popped first, so the certified prefix grows from s = 0.
+            scratch.stack.push((sm, im, sb, ib));
+            scratch.stack.push((sa, ia, sm, im));
+        }
+        Ok(MotionCheck {
+            status: MotionStatus::Valid,
+            collision_fraction: None,
+            certified_fraction: 1.0,
+            states_checked: states,
+        })
+    }
+}
+
+/// `rates[l * dof + v]`: bound on the displacement of any point of link `l` per unit change of
+/// joint variable `v` (see [`ArmChecker`]).
+fn displacement_rates(robot: &Robot, model: &RobotCollisionModel) -> Vec<f64> {
+    let dof = robot.dof();
+    let nl = robot.num_links();
+    let joints = robot.joints();
+    let mut rates = vec![0.0; nl * dof];
+    for l in 0..nl {
+        let link = &model.links()[l];
+        if link.shapes().is_empty() {
+            continue;
+        }
+        let reach = link.bounding_center_m().coords.norm() + link.bounding_radius_m();
+        // Walk from the link to the root, accumulating the distance from each joint's origin.
+        let mut lever = reach;
+        let mut cur = l;
+        while let Some(j) = robot.links()[cur].parent_joint {
+            let joint = &joints[j];
+            let (var, mult) = match (&joint.mimic, joint.movable_index) {
+                (Some(m), _) => (joints[m.leader].movable_index, m.multiplier),
+                (None, v) => (v, 1.0),
+            };
+            if let Some(v) = var {
+                let per_unit = match joint.kind {
+                    JointKind::Revolute | JointKind::Continuous => lever,
+                    JointKind::Prismatic => 1.0,
+                    JointKind::Fixed => 0.0,
+                };
+                rates[l * dof + v] += per_unit * mult.abs();
+            }
+            lever += joint.parent_from_joint.translation.vector.norm();
+            if joint.kind == JointKind::Prismatic {
+                // The lever of the joints above grows with this joint's extension.
+                let ext = joint.limits.lower.abs().max(joint.limits.upper.abs());
+                let (m, off) = joint
+                    .mimic
+                    .as_ref()
+                    .map_or((1.0, 0.0), |m| (m.multiplier, m.offset));
+                let reach = ext * m.abs() + off.abs();
+                lever += if reach.is_finite() {
+                    reach
+                } else {
+                    f64::INFINITY
+                };
+            }
+            cur = joint.parent_link;
+        }
+    }
+    rates
+}

@@ -1,0 +1,93 @@
+//! The crate's error type.
+
+/// Everything that can go wrong in this crate.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum CollisionError {
+    /// An error from the kinematics crate (bad `q`, unknown link, ...).
+    #[error(transparent)]
+    Kinematics(#[from] veer_kinematics::KinematicsError),
+    /// A slice has the wrong length.
+    #[error("{what}: expected length {expected}, got {got}")]
+    WrongLength {
+        /// What was passed.
+        what: &'static str,
+        /// The length required.
+        expected: usize,
+        /// The length given.
+        got: usize,
+    },
+    /// A link pose contains NaN or infinity.
+    #[error("link pose {link} is not finite")]
+    NonFinitePose {
+        /// Index of the link.
+        link: usize,
+    },
+    /// A sphere has a non-finite centre or a negative or non-finite radius.
+    #[error(
+        "sphere {index} is invalid (centre {center_m:?}, radius {radius_m}); the radius must be finite and >= 0"
+    )]
+    InvalidSphere {
+        /// Index of the sphere in the slice given.
+        index: usize,
+        /// Its centre.
+        center_m: [f64; 3],
+        /// Its radius.
+        radius_m: f64,
+    },
+    /// A parameter is out of its valid range (negative margin, zero resolution, ...).
+    #[error("invalid parameter `{name}` = {value}: {reason}")]
+    InvalidParameter {
+        /// The parameter.
+        name: &'static str,
+        /// The value given.
+        value: f64,
+        /// What is required.
+        reason: &'static str,
+    },
+    /// A link name is not in the model.
+    #[error("unknown link `{0}`")]
+    UnknownLink(String),
+    /// A link index is out of range.
+    #[error("link index {index} out of range (the model has {num_links} links)")]
+    LinkOutOfRange {
+        /// The index given.
+        index: usize,
+        /// Number of links in the model.
+        num_links: usize,
+    },
+    /// A URDF collision geometry cannot be used as it is.
+    #[error("link `{link}`: unsupported collision geometry: {what}. {hint}")]
+    Unsupported {
+        /// The link.
+        link: String,
+        /// What is unsupported.
+        what: String,
+        /// What to do about it.
+        hint: &'static str,
+    },
+    /// A mesh file could not be read.
+    #[error("cannot read mesh {path}: {source}")]
+    MeshIo {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// A mesh file could be read but not parsed.
+    #[error("malformed mesh {path}: {reason}")]
+    MeshParse {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// parry has no algorithm for this pair of shapes.
+    #[error(
+        "parry cannot compute a distance between these shapes; use primitives or a convex hull"
+    )]
+    ParryUnsupported,
+}
+
+/// The crate's result type.
+pub type Result<T> = std::result::Result<T, CollisionError>;

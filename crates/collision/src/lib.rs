@@ -1,0 +1,22 @@
+#![doc = include_str!("../README.md")]
+
+mod checker;
+pub mod convert;
+mod error;
+mod mesh;
+mod model;
+mod obstacle;
+mod self_collision;
+mod shape;
+
+pub use checker::{
+    ArmChecker, CheckerConfig, DEFAULT_MARGIN_M, MotionCheck, MotionStatus, Scratch,
+};
+pub use error::{CollisionError, Result};
+pub use model::{CollisionLink, LinkDistance, MeshHandling, ModelOptions, RobotCollisionModel};
+pub use obstacle::{BackAndForth, Motion, ObstacleMotion, Sphere, SphereObstacle};
+pub use self_collision::{AllowedCollisionMatrix, SelfCollision};
+pub use shape::{CollisionShape, ShapeKind};
+
+pub use parry3d_f64 as parry;
+pub use veer_kinematics;

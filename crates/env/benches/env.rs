@@ -1,0 +1,85 @@
+//! Environment speed: paper-mode step, vectorised scaling, reset cost with RRT guidance.
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use veer_env::{ArmEnv, ArmEnvConfig, GuidanceMode, VecEnv};
+use veer_rl::Environment;
+
+fn actions(n: usize) -> Vec<[f32; 7]> {
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    (0..n)
+        .map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0)))
+        .collect()
+}
+
+fn step(c: &mut Criterion) {
+    let acts = actions(1024);
+    let mut g = c.benchmark_group("env_step_paper");
+    // Collisions and successes end episodes early; a reset (no guidance) is counted in.
+    let mut env = ArmEnv::paper();
+    env.reset_episode(Some(0)).unwrap();
+    let mut i = 0usize;
+    let mut seed = 1;
+    g.bench_function("step_in_place", |b| {
+        b.iter(|| {
+            i = (i + 1) & 1023;
+            let (_, term, trunc) = env.step_in_place(black_box(&acts[i])).unwrap();
+            if term || trunc {
+                seed += 1;
+                env.reset_episode(Some(seed)).unwrap();
+            }
+        })
+    });
+    g.bench_function("environment_trait_step", |b| {
+        b.iter(|| {
+            i = (i + 1) & 1023;
+            let s = env.step(black_box(&acts[i])).unwrap();
+            if s.done() {
+                seed += 1;
+                env.reset(Some(seed)).unwrap();
+            }
+            black_box(s.obs);
+        })
+    });
+    g.finish();
+
+    let mut g = c.benchmark_group("vec_env_64_copies");
+    for threads in [1, 2] {
+        let envs = (0..64).map(|_| ArmEnv::paper()).collect();
+        let mut venv = VecEnv::new(envs, threads, 0).unwrap();
+        let batch: Vec<Vec<f32>> = acts[..64].iter().map(|a| a.to_vec()).collect();
+        g.bench_function(format!("threads_{threads}"), |b| {
+            b.iter(|| venv.step(&batch).unwrap())
+        });
+    }
+    g.finish();
+
+    let mut g = c.benchmark_group("reset_with_guidance");
+    g.measurement_time(Duration::from_secs(10)).sample_size(30);
+    for mode in [
+        GuidanceMode::None,
+        GuidanceMode::Rrt,
+        GuidanceMode::SpaceTime,
+    ] {
+        let mut env = ArmEnv::new(ArmEnvConfig::paper().with_guidance(mode)).unwrap();
+        let mut seed = 0u64;
+        g.bench_function(format!("{mode:?}"), |b| {
+            b.iter_batched(
+                || {
+                    seed += 1;
+                    seed
+                },
+                |s| black_box(env.reset_episode(Some(s)).unwrap().len()),
+                BatchSize::SmallInput,
+            )
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, step);
+criterion_main!(benches);

@@ -1,0 +1,756 @@
+//! [`ArmEnv`]: the paper's scene behind a Gymnasium-style step API.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+use veer_collision::{BackAndForth, ObstacleMotion, RobotCollisionModel, Sphere};
+use veer_kinematics::Robot;
+use veer_rl::{BoxSpace, Environment, InfoMap, Step};
+use veer_rrt::JointSpace;
+
+use crate::config::{
+    ArmEnvConfig, GuidanceMode, ObservationMode, PlanObstacles, ReferenceKind, RobotSource,
+};
+use crate::error::{EnvError, Result};
+use crate::guidance::{Planning, Reference, swept_spheres};
+use crate::reward::{
+    RewardTerms, direction_reward, obstacle_reward, position_reward, posture_reward,
+    smoothness_reward,
+};
+
+/// Named random streams split from one episode seed.
+const STREAM_PHASE: u64 = 1;
+const STREAM_ACTION_NOISE: u64 = 2;
+const STREAM_EXPLORATION: u64 = 3;
+const STREAM_PLANNER: u64 = 4;
+const STREAM_EPISODES: u64 = 5;
+
+/// How an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Still running.
+    Running,
+    /// The end effector reached the target.
+    Success,
+    /// The arm came within the margin of an obstacle (eq. 11).
+    Collision,
+    /// The time limit was reached.
+    Timeout,
+}
+
+/// What one step did, beyond the reward: every reward term and the geometry behind them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepInfo {
+    /// Control step index after the step (1 after the first step).
+    pub step: usize,
+    /// Every reward term (their sum is the reward).
+    pub terms: RewardTerms,
+    /// The joint velocity command after eq. 3 (noise included; plus the tracker in residual mode), rad/s.
+    pub a_hat: Vec<f64>,
+    /// Arm-to-sphere-surface signed distance of each obstacle, m.
+    pub obstacle_distances_m: Vec<f64>,
+    /// The smallest of them, m.
+    pub min_distance_m: f64,
+    /// Eq. 11 held on this step.
+    pub collision: bool,
+    /// The end effector is within the success radius of the target.
+    pub success: bool,
+    /// End-effector position, m.
+    pub ee_m: [f64; 3],
+    /// The reward's current target (the reference's, or the final target), m.
+    pub reference_target_m: [f64; 3],
+    /// Distance of the end effector to the final target, m.
+    pub target_distance_m: f64,
+    /// How the episode stands after this step.
+    pub outcome: Outcome,
+}
+
+/// Per-episode summary, reported through [`Environment::episode_info`].
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeSummary {
+    /// Sum of rewards.
+    pub episode_return: f64,
+    /// Steps taken.
+    pub steps: usize,
+    /// Ended in success.
+    pub success: bool,
+    /// Ended in a collision.
+    pub collision: bool,
+    /// Smallest arm-to-obstacle distance over the episode, m.
+    pub min_distance_m: f64,
+    /// Length of the end effector's path, m.
+    pub ee_path_length_m: f64,
+    /// Whether guidance produced a plan at reset (true when guidance is off).
+    pub plan_ok: bool,
+    /// Re-plans made (replan mode).
+    pub replans: usize,
+}
+
+/// The KUKA iiwa reaching a fixed target while spheres sweep across its way.
+///
+/// Kinematic: each step integrates the joint velocity command over `dt_s` and clamps the
+/// positions to the joint limits; there are no dynamics. Deterministic given the seed passed to
+/// [`ArmEnv::reset`] and the actions.
+pub struct ArmEnv {
+    config: ArmEnvConfig,
+    robot: Robot,
+    model: RobotCollisionModel,
+    space: JointSpace,
+    ee_link: usize,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    target: Vector3<f64>,
+    obs_space: BoxSpace,
+    act_space: BoxSpace,
+    // Episode state.
+    motions: Vec<(f64, BackAndForth)>,
+    q: Vec<f64>,
+    k: usize,
+    ee: Vector3<f64>,
+    reference: Option<Reference>,
+    goal_q: Option<Vec<f64>>,
+    outcome: Outcome,
+    summary: EpisodeSummary,
+    info: StepInfo,
+    rng_noise: ChaCha8Rng,
+    rng_explore: ChaCha8Rng,
+    rng_plan: ChaCha8Rng,
+    rng_episodes: ChaCha8Rng,
+    started: bool,
+    // Scratch.
+    poses: Vec<Isometry3<f64>>,
+    spheres: Vec<Sphere>,
+    dists: Vec<f64>,
+    obs: Vec<f32>,
+}
+
+fn stream(seed: u64, id: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(id);
+    rng
+}
+
+fn arr(v: &Vector3<f64>) -> [f64; 3] {
+    [v.x, v.y, v.z]
+}
+
+impl ArmEnv {
+    /// The paper's scenario ([`ArmEnvConfig::paper`]) without guidance.
+    pub fn paper() -> ArmEnv {
+        // The preset is valid by construction and tested.
+        ArmEnv::new(ArmEnvConfig::paper()).expect("the paper preset is valid")
+    }
+
+    /// Builds the environment; call [`ArmEnv::reset`] before stepping.
+    pub fn new(config: ArmEnvConfig) -> Result<ArmEnv> {
+        config.validate()?;
+        let robot = match &config.robot {
+            RobotSource::KukaIiwa => Robot::kuka_iiwa(),
+            RobotSource::Urdf { path } => Robot::from_urdf_file(path)?,
+        };
+        let ee_link = match &config.ee_link {
+            Some(name) => robot.link_index(name)?,
+            None => robot.last_link(),
+        };
+        let dof = robot.dof();
+        if config.start_q_rad.len() != dof {
+            return Err(EnvError::InvalidConfig {
+                field: "start_q_rad",
+                reason: format!(
+                    "has {} entries, the robot has {dof} joints",
+                    config.start_q_rad.len()
+                ),
+            });
+        }
+        robot.check_limits(&config.start_q_rad)?;
+        let model = RobotCollisionModel::from_robot(&robot)?;
+        let lower = robot.lower_limits();
+        let upper = robot.upper_limits();
+        let bounded = |v: &[f64], d: f64| {
+            v.iter()
+                .map(|x| if x.is_finite() { *x } else { d })
+                .collect::<Vec<_>>()
+        };
+        let (lo, hi) = (
+            bounded(&lower, -std::f64::consts::PI),
+            bounded(&upper, std::f64::consts::PI),
+        );
+        let space = JointSpace::new(lo.clone(), hi.clone())?;
+        let n_obs = config.obstacles.len();
+        let mut obs_lo: Vec<f32> = lo.iter().map(|v| *v as f32).collect();
+        let mut obs_hi: Vec<f32> = hi.iter().map(|v| *v as f32).collect();
+        obs_lo.push(0.0);
+        obs_hi.push(1.0);
+        let extra = match config.observation {
+            ObservationMode::Paper => 3 * n_obs,
+            ObservationMode::Extended => 6 * n_obs + 9,
+        };
+        obs_lo.extend(std::iter::repeat_n(-10.0, extra));
+        obs_hi.extend(std::iter::repeat_n(10.0, extra));
+        let obs_space = BoxSpace::new(obs_lo, obs_hi).map_err(|e| EnvError::InvalidConfig {
+            field: "observation",
+            reason: e.to_string(),
+        })?;
+        let act_space = BoxSpace::uniform(dof, -1.0, 1.0).map_err(|e| EnvError::InvalidConfig {
+            field: "action",
+            reason: e.to_string(),
+        })?;
+        let target = Vector3::from(config.target_m);
+        Ok(ArmEnv {
+            q: config.start_q_rad.clone(),
+            motions: Vec::new(),
+            k: 0,
+            ee: Vector3::zeros(),
+            reference: None,
+            goal_q: None,
+            outcome: Outcome::Running,
+            summary: EpisodeSummary::default(),
+            info: StepInfo {
+                step: 0,
+                terms: RewardTerms::default(),
+                a_hat: vec![0.0; dof],
+                obstacle_distances_m: vec![0.0; n_obs],
+                min_distance_m: f64::INFINITY,
+                collision: false,
+                success: false,
+                ee_m: [0.0; 3],
+                reference_target_m: config.target_m,
+                target_distance_m: 0.0,
+                outcome: Outcome::Running,
+            },
+            rng_noise: stream(0, STREAM_ACTION_NOISE),
+            rng_explore: stream(0, STREAM_EXPLORATION),
+            rng_plan: stream(0, STREAM_PLANNER),
+            rng_episodes: stream(0, STREAM_EPISODES),
+            started: false,
+            poses: vec![Isometry3::identity(); robot.num_links()],
+            spheres: vec![Sphere::new(Point3::origin(), 0.0); n_obs],
+            dists: vec![0.0; n_obs],
+            obs: Vec::with_capacity(obs_space_dim(dof, n_obs, config.observation)),
+            obs_space,
+            act_space,
+            robot,
+            model,
+            space,
+            ee_link,
+            lower,
+            upper,
+            target,
+            config,
+        })
+    }
+
+    /// The scenario.
+    pub fn config(&self) -> &ArmEnvConfig {
+        &self.config
+    }
+
+    /// The robot.
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+
+    /// The robot's collision model.
+    pub fn collision_model(&self) -> &RobotCollisionModel {
+        &self.model
+    }
+
+    /// Index of the end-effector link.
+    pub fn ee_link(&self) -> usize {
+        self.ee_link
+    }
+
+    /// Current joint values, rad.
+    pub fn q(&self) -> &[f64] {
+        &self.q
+    }
+
+    /// Current control step (0 after reset).
+    pub fn step_index(&self) -> usize {
+        self.k
+    }
+
+    /// Current time, s.
+    pub fn time_s(&self) -> f64 {
+        self.k as f64 * self.config.dt_s
+    }
+
+    /// The final target, m.
+    pub fn target_m(&self) -> Vector3<f64> {
+        self.target
+    }
+
+    /// Current end-effector position, m.
+    pub fn ee_m(&self) -> Vector3<f64> {
+        self.ee
+    }
+
+    /// The guidance reference of this episode, if any.
+    pub fn reference(&self) -> Option<&Reference> {
+        self.reference.as_ref()
+    }
+
+    /// The collision-free IK goal configuration, when guidance (or [`ArmEnv::ik_goal`]) computed one.
+    pub fn goal_q(&self) -> Option<&[f64]> {
+        self.goal_q.as_deref()
+    }
+
+    /// What the last step did.
+    pub fn info(&self) -> &StepInfo {
+        &self.info
+    }
+
+    /// The episode so far.
+    pub fn summary(&self) -> &EpisodeSummary {
+        &self.summary
+    }
+
+    /// How the episode stands.
+    pub fn outcome(&self) -> Outcome {
+        self.outcome
+    }
+
+    /// The obstacles' centres at time `t_s` of this episode, m.
+    pub fn obstacle_positions_at(&self, t_s: f64) -> Vec<Point3<f64>> {
+        self.motions
+            .iter()
+            .map(|(_, m)| m.position_at(t_s))
+            .collect()
+    }
+
+    /// The obstacles of this episode: radius (m) and motion (phase applied).
+    pub fn obstacles(&self) -> &[(f64, BackAndForth)] {
+        &self.motions
+    }
+
+    fn planning(&self) -> Planning<'_> {
+        Planning {
+            robot: &self.robot,
+            model: &self.model,
+            space: &self.space,
+            ee_link: self.ee_link,
+            threshold_m: self.config.collision_margin_m + self.config.guidance.clearance_m,
+            config: &self.config.guidance,
+        }
+    }
+
+    fn swept(&self) -> Vec<Sphere> {
+        let mut s = Vec::new();
+        for (r, m) in &self.motions {
+            swept_spheres(*r, m, &mut s);
+        }
+        s
+    }
+
+    fn snapshot(&self, t_s: f64) -> Vec<Sphere> {
+        self.motions
+            .iter()
+            .map(|(r, m)| Sphere::new(m.position_at(t_s), *r))
+            .collect()
+    }
+
+    /// Computes (and keeps) a collision-free IK goal configuration for the target, against the
+    /// obstacles' swept segments when possible, else their positions at reset.
+    pub fn ik_goal(&mut self) -> Result<Vec<f64>> {
+        if let Some(g) = &self.goal_q {
+            return Ok(g.clone());
+        }
+        let swept = self.swept();
+        let snap = self.snapshot(0.0);
+        let mut rng = self.rng_plan.clone();
+        let planning = self.planning();
+        let goal = planning
+            .goal_configuration(&self.target, &self.q, &[&swept], &mut rng)
+            .or_else(|_| planning.goal_configuration(&self.target, &self.q, &[&snap], &mut rng))?;
+        self.rng_plan = rng;
+        self.goal_q = Some(goal.clone());
+        Ok(goal)
+    }
+
+    fn plan(&mut self) -> Result<Reference> {
+        let mode = self.config.guidance.mode;
+        let kind = match mode {
+            GuidanceMode::SpaceTime => ReferenceKind::SpaceTime,
+            GuidanceMode::Residual => self.config.guidance.residual_reference,
+            _ => ReferenceKind::Rrt,
+        };
+        let plan_obstacles = if mode == GuidanceMode::Replan {
+            PlanObstacles::Snapshot
+        } else {
+            self.config.guidance.plan_obstacles
+        };
+        let goal = self.ik_goal()?;
+        let mut rng = self.rng_plan.clone();
+        let planning = self.planning();
+        let trajectory = match kind {
+            ReferenceKind::Rrt => {
+                let spheres = match plan_obstacles {
+                    PlanObstacles::Swept => self.swept(),
+                    PlanObstacles::Snapshot => self.snapshot(0.0),
+                };
+                planning.plan_joint(&self.q, &goal, &spheres, 0.0, &mut rng)?
+            }
+            ReferenceKind::SpaceTime => {
+                planning.plan_spacetime(&self.q, 0.0, &goal, &self.motions, &mut rng)?
+            }
+        };
+        let reference = Reference::sample(
+            &trajectory,
+            &self.space,
+            &self.robot,
+            self.ee_link,
+            self.config.dt_s,
+            self.config.max_steps,
+        )?;
+        self.rng_plan = rng;
+        Ok(reference)
+    }
+
+    /// Starts an episode. `Some(seed)` reseeds every random stream (obstacle phase, eq. 3 noise,
+    /// eq. 10 noise, planner); `None` draws the next seed from the current streams.
+    pub fn reset_episode(&mut self, seed: Option<u64>) -> Result<&[f32]> {
+        let seed = seed.unwrap_or_else(|| self.rng_episodes.random());
+        let mut rng_phase = stream(seed, STREAM_PHASE);
+        self.rng_noise = stream(seed, STREAM_ACTION_NOISE);
+        self.rng_explore = stream(seed, STREAM_EXPLORATION);
+        self.rng_plan = stream(seed, STREAM_PLANNER);
+        self.rng_episodes = stream(seed, STREAM_EPISODES);
+        let common = if self.config.randomize_phase {
+            rng_phase.random::<f64>()
+        } else {
+            0.0
+        };
+        self.motions = self
+            .config
+            .obstacles
+            .iter()
+            .map(|o| {
+                (
+                    o.radius_m,
+                    BackAndForth {
+                        start_m: Point3::from(o.start_m),
+                        end_m: Point3::from(o.end_m),
+                        speed_mps: o.speed_mps,
+                        phase: (o.phase + common).rem_euclid(1.0),
+                    },
+                )
+            })
+            .collect();
+        self.q.copy_from_slice(&self.config.start_q_rad);
+        self.k = 0;
+        self.goal_q = None;
+        self.reference = None;
+        self.outcome = Outcome::Running;
+        self.summary = EpisodeSummary {
+            min_distance_m: f64::INFINITY,
+            plan_ok: true,
+            ..EpisodeSummary::default()
+        };
+        if self.config.guidance.mode != GuidanceMode::None {
+            match self.plan() {
+                Ok(r) => self.reference = Some(r),
+                Err(_) => self.summary.plan_ok = false,
+            }
+        }
+        self.robot.fk_unchecked(&self.q, &mut self.poses);
+        self.ee = self.poses[self.ee_link].translation.vector;
+        self.update_spheres();
+        self.model.per_sphere_min_signed_distance_unchecked(
+            &self.poses,
+            &self.spheres,
+            &mut self.dists,
+        );
+        self.info.step = 0;
+        self.info.terms = RewardTerms::default();
+        self.info.a_hat.fill(0.0);
+        self.info.obstacle_distances_m.copy_from_slice(&self.dists);
+        self.info.min_distance_m = self.dists.iter().copied().fold(f64::INFINITY, f64::min);
+        self.info.collision = false;
+        self.info.success = false;
+        self.info.ee_m = arr(&self.ee);
+        self.info.reference_target_m = arr(&self.current_target(0));
+        self.info.target_distance_m = (self.target - self.ee).norm();
+        self.info.outcome = Outcome::Running;
+        self.started = true;
+        self.write_obs();
+        Ok(&self.obs)
+    }
+
+    fn update_spheres(&mut self) {
+        let t = self.time_s();
+        for (s, (r, m)) in self.spheres.iter_mut().zip(&self.motions) {
+            *s = Sphere::new(m.position_at(t), *r);
+        }
+    }
+
+    fn current_target(&self, k: usize) -> Vector3<f64> {
+        match &self.reference {
+            Some(r) if k < r.end_step() => r.ee_at(k),
+            _ => self.target,
+        }
+    }
+
+    /// The tracking controller's joint velocity towards the reference's next step, rad/s
+    /// (feed-forward plus proportional feedback, limited to the agent's full speed).
+    pub fn tracking_velocity(&self, out: &mut [f64]) {
+        let Some(r) = &self.reference else {
+            out.fill(0.0);
+            return;
+        };
+        let dt = self.config.dt_s;
+        let vmax = self.config.action.scale * self.config.action.radps_per_unit;
+        let gain = self.config.guidance.tracking_gain_per_s;
+        let (now, next) = (r.q_at(self.k), r.q_at(self.k + 1));
+        for (i, o) in out.iter_mut().enumerate() {
+            let ff = (next[i] - now[i]) / dt;
+            *o = (ff + gain * (now[i] - self.q[i])).clamp(-vmax, vmax);
+        }
+    }
+
+    fn write_obs(&mut self) {
+        self.obs.clear();
+        self.obs.extend(self.q.iter().map(|v| *v as f32));
+        self.obs
+            .push((self.k as f64 / self.config.max_steps as f64) as f32);
+        for s in &self.spheres {
+            self.obs.extend(s.center_m.iter().map(|v| *v as f32));
+        }
+        if self.config.observation == ObservationMode::Extended {
+            self.obs.extend(self.ee.iter().map(|v| *v as f32));
+            self.obs.extend(self.target.iter().map(|v| *v as f32));
+            let r = self.current_target(self.k);
+            self.obs.extend(r.iter().map(|v| *v as f32));
+            let t = self.time_s();
+            let h = 1e-3;
+            for (_, m) in &self.motions {
+                let v = (m.position_at(t + h) - m.position_at(t - h)) / (2.0 * h);
+                self.obs.extend(v.iter().map(|x| *x as f32));
+            }
+        }
+    }
+
+    /// The current observation.
+    pub fn observation(&self) -> &[f32] {
+        &self.obs
+    }
+
+    /// Advances one control period. A wrong-length or non-finite action is an error and leaves
+    /// the state unchanged. Returns the reward, `terminated` and `truncated`; the observation is
+    /// [`ArmEnv::observation`] and the details [`ArmEnv::info`].
+    pub fn step_in_place(&mut self, action: &[f32]) -> Result<(f64, bool, bool)> {
+        let dof = self.q.len();
+        if action.len() != dof {
+            return Err(EnvError::ActionLength {
+                expected: dof,
+                got: action.len(),
+            });
+        }
+        if let Some((index, &value)) = action.iter().enumerate().find(|(_, a)| !a.is_finite()) {
+            return Err(EnvError::NonFiniteAction { index, value });
+        }
+        if !self.started || self.outcome != Outcome::Running {
+            return Err(EnvError::NeedsReset);
+        }
+        let c = &self.config;
+        let dt = c.dt_s;
+        // Eq. 3: a_hat = clip(a, -1, 1) * scale + N(0, std), then to rad/s.
+        let residual = c.guidance.mode == GuidanceMode::Residual && self.reference.is_some();
+        let mut track = [0.0f64; 16];
+        if residual && dof <= track.len() {
+            self.tracking_velocity(&mut track[..dof]);
+        }
+        let unit = c.action.radps_per_unit
+            * if residual {
+                c.guidance.residual_scale
+            } else {
+                1.0
+            };
+        for i in 0..dof {
+            let noise: f64 = if c.action.noise_std > 0.0 {
+                c.action.noise_std * self.rng_noise.sample::<f64, _>(StandardNormal)
+            } else {
+                0.0
+            };
+            let a_hat = (action[i] as f64).clamp(-1.0, 1.0) * c.action.scale + noise;
+            self.info.a_hat[i] = a_hat * unit + track.get(i).copied().unwrap_or(0.0);
+            self.q[i] = (self.q[i] + self.info.a_hat[i] * dt).clamp(self.lower[i], self.upper[i]);
+        }
+        self.k += 1;
+        let ee_before = self.ee;
+        self.robot.fk_unchecked(&self.q, &mut self.poses);
+        self.ee = self.poses[self.ee_link].translation.vector;
+        self.update_spheres();
+        self.model.per_sphere_min_signed_distance_unchecked(
+            &self.poses,
+            &self.spheres,
+            &mut self.dists,
+        );
+        if c.guidance.mode == GuidanceMode::Replan {
+            self.maybe_replan();
+        }
+        let c = &self.config;
+        let min_d = self.dists.iter().copied().fold(f64::INFINITY, f64::min);
+        let collision = min_d < c.collision_margin_m;
+        let goal = self.current_target(self.k);
+        let to_goal = goal - self.ee;
+        let target_distance = (self.target - self.ee).norm();
+        let success = !collision && target_distance <= c.success_radius_m;
+        let r = &c.reward;
+        let terms = RewardTerms {
+            position: position_reward(r, to_goal.norm()),
+            direction: direction_reward(r, &to_goal, &(self.ee - ee_before)),
+            obstacle: obstacle_reward(r, &self.dists),
+            smoothness: smoothness_reward(r, &self.info.a_hat),
+            posture: posture_reward(r, &self.q),
+            exploration: if r.exploration_std > 0.0 {
+                r.exploration_std * self.rng_explore.sample::<f64, _>(StandardNormal)
+            } else {
+                0.0
+            },
+            collision: if collision { r.collision_penalty } else { 0.0 },
+            success: if success { r.success_bonus } else { 0.0 },
+        };
+        let reward = terms.total();
+        let terminated = collision || success;
+        let truncated = !terminated && self.k >= c.max_steps;
+        self.outcome = if collision {
+            Outcome::Collision
+        } else if success {
+            Outcome::Success
+        } else if truncated {
+            Outcome::Timeout
+        } else {
+            Outcome::Running
+        };
+        let s = &mut self.summary;
+        s.episode_return += reward;
+        s.steps = self.k;
+        s.success = success;
+        s.collision = collision;
+        s.min_distance_m = s.min_distance_m.min(min_d);
+        s.ee_path_length_m += (self.ee - ee_before).norm();
+        let info = &mut self.info;
+        info.step = self.k;
+        info.terms = terms;
+        info.obstacle_distances_m.copy_from_slice(&self.dists);
+        info.min_distance_m = min_d;
+        info.collision = collision;
+        info.success = success;
+        info.ee_m = arr(&self.ee);
+        info.reference_target_m = arr(&goal);
+        info.target_distance_m = target_distance;
+        info.outcome = self.outcome;
+        self.write_obs();
+        Ok((reward, terminated, truncated))
+    }
+
+    /// Replan mode: when the reference over the look-ahead collides with the moving obstacles,
+    /// plan again in space-time from the current state.
+    fn maybe_replan(&mut self) {
+        let Some(reference) = &self.reference else {
+            return;
+        };
+        if self.summary.replans >= self.config.guidance.replan_max || self.k >= reference.end_step()
+        {
+            return;
+        }
+        let dt = self.config.dt_s;
+        let steps = (self.config.guidance.replan_lookahead_s / dt).ceil() as usize;
+        let threshold = self.config.collision_margin_m;
+        let mut blocked = false;
+        let mut spheres = self.spheres.clone();
+        let mut poses = self.poses.clone();
+        for j in self.k..=(self.k + steps).min(reference.end_step()) {
+            let t = j as f64 * dt;
+            for (s, (r, m)) in spheres.iter_mut().zip(&self.motions) {
+                *s = Sphere::new(m.position_at(t), *r);
+            }
+            self.robot.fk_unchecked(reference.q_at(j), &mut poses);
+            if self.model.min_signed_distance_unchecked(&poses, &spheres) < threshold {
+                blocked = true;
+                break;
+            }
+        }
+        if !blocked {
+            return;
+        }
+        self.summary.replans += 1;
+        let Some(goal) = self.goal_q.clone() else {
+            return;
+        };
+        let mut rng = self.rng_plan.clone();
+        let t0 = self.time_s();
+        let planned = self
+            .planning()
+            .plan_spacetime(&self.q, t0, &goal, &self.motions, &mut rng)
+            .and_then(|traj| {
+                Reference::sample(
+                    &traj,
+                    &self.space,
+                    &self.robot,
+                    self.ee_link,
+                    dt,
+                    self.config.max_steps,
+                )
+            });
+        self.rng_plan = rng;
+        if let Ok(r) = planned {
+            self.reference = Some(r);
+        }
+    }
+}
+
+fn obs_space_dim(dof: usize, n_obs: usize, mode: ObservationMode) -> usize {
+    dof + 1
+        + match mode {
+            ObservationMode::Paper => 3 * n_obs,
+            ObservationMode::Extended => 6 * n_obs + 9,
+        }
+}
+
+impl Environment for ArmEnv {
+    type Error = EnvError;
+
+    fn observation_space(&self) -> &BoxSpace {
+        &self.obs_space
+    }
+
+    fn action_space(&self) -> &BoxSpace {
+        &self.act_space
+    }
+
+    fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>> {
+        Ok(self.reset_episode(seed)?.to_vec())
+    }
+
+    fn step(&mut self, action: &[f32]) -> Result<Step> {
+        let (reward, terminated, truncated) = self.step_in_place(action)?;
+        Ok(Step {
+            obs: self.obs.clone(),
+            reward,
+            terminated,
+            truncated,
+        })
+    }
+
+    fn episode_info(&self) -> InfoMap {
+        let s = &self.summary;
+        let b = |v: bool| if v { 1.0 } else { 0.0 };
+        InfoMap::from([
+            ("success".to_string(), b(s.success)),
+            ("collision".to_string(), b(s.collision)),
+            ("timeout".to_string(), b(!s.success && !s.collision)),
+            ("min_distance_m".to_string(), s.min_distance_m),
+            ("ee_path_length_m".to_string(), s.ee_path_length_m),
+            ("plan_ok".to_string(), b(s.plan_ok)),
+            ("replans".to_string(), s.replans as f64),
+        ])
+    }
+
+    fn name(&self) -> &str {
+        "veer-arm"
+    }
+}

@@ -1,0 +1,40 @@
+#![doc = include_str!("../README.md")]
+//!
+//! ## Features
+//!
+//! - [`ArmEnv`] with Gymnasium semantics through [`veer_rl::Environment`]: `reset(seed)`,
+//!   `step(action)` with `terminated` and `truncated` apart; [`ArmEnv::info`] has every reward term.
+//! - [`ArmEnvConfig`] (serde, TOML or JSON): every constant of the paper as a documented field;
+//!   [`ArmEnvConfig::paper`] is the paper's scene.
+//! - Guidance ([`GuidanceMode`]): none, RRT reference (the paper), space-time reference, re-planning,
+//!   residual control.
+//! - [`VecEnv`]: many copies stepped in parallel with auto-reset.
+//! - [`ScriptedPolicy`]: zero, random, straight-line and reference-tracking baselines.
+//!
+//! ## Limitations
+//!
+//! - Kinematic: joint velocities are integrated and clamped to the limits; no dynamics, no floor,
+//!   no self-collision (the paper's collision rule, eq. 11, concerns the obstacles only).
+//! - Obstacles move back and forth along segments (the paper's motion); other motions need code.
+
+mod arm_env;
+mod config;
+mod error;
+mod guidance;
+mod policy;
+mod reward;
+mod vec_env;
+
+pub use arm_env::{ArmEnv, EpisodeSummary, Outcome, StepInfo};
+pub use config::{
+    ActionConfig, ArmEnvConfig, GuidanceConfig, GuidanceMode, ObservationMode, ObstacleConfig,
+    PlanObstacles, ReferenceKind, RewardConfig, RobotSource, SmoothnessNorm,
+};
+pub use error::{EnvError, Result};
+pub use guidance::Reference;
+pub use policy::ScriptedPolicy;
+pub use reward::{
+    RewardTerms, direction_reward, obstacle_reward, position_reward, posture_reward,
+    smoothness_reward,
+};
+pub use vec_env::{VecEnv, VecEnvError};

@@ -1,0 +1,63 @@
+//! Non-learning policies: baselines and references for the learners.
+
+use rand::Rng;
+
+use crate::arm_env::ArmEnv;
+use crate::config::GuidanceMode;
+use crate::error::Result;
+
+/// A scripted policy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScriptedPolicy {
+    /// All zeros (only the eq. 3 noise moves the arm).
+    Zero,
+    /// Uniform in `[-1, 1]`.
+    Random,
+    /// Constant-speed joint-space interpolation to the IK goal: the joint with the farthest to
+    /// go moves at full speed, the others proportionally (a straight line in joint space).
+    Straight,
+    /// Tracks the guidance reference (feed-forward plus feedback); zero in residual mode, where
+    /// the environment adds the tracker itself.
+    Reference,
+}
+
+impl ScriptedPolicy {
+    /// Writes the action for the current state of `env` into `action`.
+    pub fn act(&self, env: &mut ArmEnv, rng: &mut impl Rng, action: &mut [f32]) -> Result<()> {
+        let c = env.config();
+        let full = c.action.scale * c.action.radps_per_unit;
+        let dt = c.dt_s;
+        match self {
+            ScriptedPolicy::Zero => action.fill(0.0),
+            ScriptedPolicy::Random => action
+                .iter_mut()
+                .for_each(|a| *a = rng.random_range(-1.0..=1.0)),
+            ScriptedPolicy::Straight => {
+                let goal = env.ik_goal()?;
+                let delta: Vec<f64> = goal.iter().zip(env.q()).map(|(g, q)| g - q).collect();
+                let largest = delta.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+                // Full speed until the last step, which lands on the goal.
+                let speed = (largest / dt).min(full);
+                for (a, d) in action.iter_mut().zip(&delta) {
+                    *a = if largest > 0.0 {
+                        (d / largest * speed / full) as f32
+                    } else {
+                        0.0
+                    };
+                }
+            }
+            ScriptedPolicy::Reference => {
+                if c.guidance.mode == GuidanceMode::Residual {
+                    action.fill(0.0);
+                } else {
+                    let mut v = vec![0.0; action.len()];
+                    env.tracking_velocity(&mut v);
+                    for (a, v) in action.iter_mut().zip(&v) {
+                        *a = (v / full).clamp(-1.0, 1.0) as f32;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}

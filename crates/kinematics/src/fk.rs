@@ -1,0 +1,98 @@
+//! Forward kinematics: the world pose of every link frame.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+
+use crate::error::{KinematicsError, Result};
+use crate::robot::{Motion, Robot};
+
+impl Robot {
+    /// Writes `world_from_link` for every link (in [`Robot::links`] order) into `poses`.
+    ///
+    /// `q` holds the independent joint values in movable-joint order (rad or m). The root's frame
+    /// is the world frame. Does not allocate.
+    pub fn fk(&self, q: &[f64], poses: &mut [Isometry3<f64>]) -> Result<()> {
+        self.check_q(q)?;
+        if poses.len() != self.num_links() {
+            return Err(KinematicsError::WrongLength {
+                what: "poses",
+                expected: self.num_links(),
+                got: poses.len(),
+            });
+        }
+        self.fk_unchecked(q, poses);
+        Ok(())
+    }
+
+    /// [`Robot::fk`] without validating `q` or `poses`.
+    ///
+    /// For hot loops whose inputs are already checked. Panics if a slice is too short.
+    pub fn fk_unchecked(&self, q: &[f64], poses: &mut [Isometry3<f64>]) {
+        poses[0] = Isometry3::identity();
+        for (i, step) in self.steps.iter().enumerate() {
+            let world_from_joint = poses[step.parent] * step.parent_from_joint;
+            poses[i + 1] = match step.motion {
+                Motion::Fixed => world_from_joint,
+                Motion::RevoluteZ {
+                    var,
+                    multiplier,
+                    offset,
+                } => {
+                    // q * (cos(a/2), 0, 0, sin(a/2)), written out.
+                    let (s, c) = (0.5 * (multiplier * q[var] + offset)).sin_cos();
+                    let p = world_from_joint.rotation.quaternion();
+                    let r = nalgebra::Quaternion::new(
+                        p.w * c - p.k * s,
+                        p.i * c + p.j * s,
+                        p.j * c - p.i * s,
+                        p.k * c + p.w * s,
+                    );
+                    Isometry3::from_parts(
+                        world_from_joint.translation,
+                        UnitQuaternion::new_unchecked(r),
+                    )
+                }
+                Motion::Revolute {
+                    axis,
+                    var,
+                    multiplier,
+                    offset,
+                } => {
+                    let angle = multiplier * q[var] + offset;
+                    let (s, c) = (0.5 * angle).sin_cos();
+                    let r = UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
+                        c,
+                        axis.x * s,
+                        axis.y * s,
+                        axis.z * s,
+                    ));
+                    Isometry3::from_parts(
+                        world_from_joint.translation,
+                        world_from_joint.rotation * r,
+                    )
+                }
+                Motion::Prismatic {
+                    axis,
+                    var,
+                    multiplier,
+                    offset,
+                } => {
+                    let d = multiplier * q[var] + offset;
+                    world_from_joint * Translation3::from(axis.into_inner() * d)
+                }
+            };
+        }
+    }
+
+    /// Forward kinematics into a new vector (convenience; allocates).
+    pub fn fk_vec(&self, q: &[f64]) -> Result<Vec<Isometry3<f64>>> {
+        let mut poses = vec![Isometry3::identity(); self.num_links()];
+        self.fk(q, &mut poses)?;
+        Ok(poses)
+    }
+
+    /// `world_from_link` of one link, by name.
+    pub fn link_pose(&self, q: &[f64], link: &str) -> Result<Isometry3<f64>> {
+        let index = self.link_index(link)?;
+        Ok(self.fk_vec(q)?[index])
+    }
+}

@@ -1,0 +1,36 @@
+#![doc = include_str!("../README.md")]
+//!
+//! ## Features
+//!
+//! - URDF from a file or a string (urdf-rs): revolute, continuous, prismatic and fixed joints,
+//!   mimic joints (`multiplier * leader + offset`), any tree (branches allowed).
+//! - [`Robot::fk`]: `world_from_link` of every link, no allocation; [`Robot::fk_vec`],
+//!   [`Robot::link_pose`] as conveniences.
+//! - [`Robot::jacobian_from_poses`]: world-aligned geometric Jacobian of any point of any link.
+//! - [`Robot::ik`]: damped least squares (Levenberg–Marquardt) within limits, seeded restarts.
+//! - Joint-limit helpers: [`Robot::clamp_q`], [`Robot::check_limits`], [`Robot::sample_q`].
+//! - The KUKA LBR iiwa built in: [`Robot::kuka_iiwa`].
+//!
+//! ## Limitations
+//!
+//! - Planar, floating and spherical joints are rejected with [`KinematicsError::UnsupportedJoint`].
+//! - A mimic joint must follow an independent joint (no mimic chains).
+//! - The root link's frame is the world frame; inertials, dynamics, safety controllers and
+//!   calibration are read by urdf-rs but ignored.
+//! - The movable-joint order is the order of the joints in the URDF document.
+
+mod error;
+mod fk;
+mod ik;
+mod jacobian;
+mod limits;
+mod robot;
+
+pub use error::{KinematicsError, Result};
+pub use ik::{IkConfig, IkSolution, IkTarget};
+pub use robot::{
+    Geometry, Joint, JointKind, JointLimits, KUKA_IIWA_URDF, Link, Mimic, Robot, Shape,
+};
+
+/// Re-export of the linear-algebra crate used in the API.
+pub use nalgebra;

@@ -1,0 +1,57 @@
+//! Shared reinforcement-learning pieces for veer: the [`Environment`] trait with Gymnasium
+//! semantics and an environment checker ([`check_env`]), a classic [`Pendulum`], the
+//! [`ReplayBuffer`], MLPs with seeded initialisation ([`Mlp`]), Polyak updates
+//! ([`soft_update`]), an [`Adam`] whose state can be checkpointed, evaluation ([`evaluate`]),
+//! callbacks, metric sinks, atomic checkpoints, and the off-policy training loop
+//! ([`OffPolicyTrainer`]) that SAC and DDPG share.
+//!
+//! Nothing here knows about robots; `veer-sac` and `veer-ddpg` train any [`Environment`].
+//!
+//! # Features
+//! - `cuda`, `metal`: forwarded to candle. CPU needs no feature; the device is chosen at run time.
+//!
+//! # Reproducibility
+//! One master seed is split into named ChaCha8 streams ([`rng_stream`], [`streams`]): weight
+//! initialisation, actions, minibatches, update noise. The environment is reset with a seed
+//! derived from the master seed and the episode index. A checkpoint holds weights, optimiser
+//! moments, the buffer, the streams' states, the counters and the current episode's seed and
+//! actions (replayed on resume), so a resumed run is bit-identical to an uninterrupted one on CPU.
+
+mod buffer;
+pub mod callback;
+pub mod checkpoint;
+mod env;
+mod error;
+pub mod eval;
+mod fast;
+mod linear_op;
+pub mod metrics;
+pub mod nn;
+mod optim;
+mod pendulum;
+mod space;
+mod toy;
+pub mod trainer;
+
+pub use buffer::{Batch, ReplayBuffer};
+pub use callback::{
+    Callback, CheckpointCallback, Control, EpisodeEnd, EvalCallback, MetricsCallback, StepInfo,
+    StopOnThreshold,
+};
+pub use env::{EnvCheckReport, Environment, InfoMap, Step, check_env};
+pub use error::{Error, Result};
+pub use eval::{EvalResult, Policy, evaluate, mean_std};
+pub use metrics::{CsvSink, JsonlSink, MemorySink, MetricSink};
+pub use nn::{Activation, LinearLayer, Mlp, linear_init, paired_vars, soft_update};
+pub use optim::{Adam, AdamConfig};
+pub use pendulum::{Pendulum, PendulumError};
+pub use space::BoxSpace;
+pub use toy::{ToyReach, ToyReachError};
+pub use trainer::{
+    LoopConfig, OffPolicyAgent, OffPolicyTrainer, TrainState, TrainerView, rng_stream, streams,
+};
+
+/// Re-export of candle's core crate, so downstream crates use the same version.
+pub use candle_core as candle;
+/// Re-export of candle-nn.
+pub use candle_nn;

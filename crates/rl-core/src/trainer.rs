@@ -1,0 +1,472 @@
+//! The off-policy training loop shared by SAC and DDPG (Stable-Baselines3's
+//! `OffPolicyAlgorithm`), with exact checkpoint and resume.
+
+use std::path::Path;
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::callback::{Callback, Control, EpisodeEnd, StepInfo};
+use crate::checkpoint::{read_json, write_json};
+use crate::{Batch, Environment, Error, Policy, ReplayBuffer, Result};
+
+/// A seeded generator for the named sub-stream `stream` of the master `seed` (ChaCha8 streams).
+pub fn rng_stream(seed: u64, stream: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(stream);
+    r
+}
+
+/// Sub-stream ids of the master seed.
+pub mod streams {
+    /// Weight initialisation.
+    pub const INIT: u64 = 0;
+    /// Action selection (random warm-up actions, exploration noise, policy samples).
+    pub const ACTION: u64 = 1;
+    /// Minibatch sampling.
+    pub const BATCH: u64 = 2;
+    /// Noise inside the update (the policy's reparameterisation samples).
+    pub const UPDATE: u64 = 3;
+}
+
+/// SplitMix64 of `x`: the reset seed of episode `i` is `splitmix64(seed ^ splitmix64(i))`.
+pub fn splitmix64(mut x: u64) -> u64 {
+    x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = x;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// An algorithm the [`OffPolicyTrainer`] can drive.
+pub trait OffPolicyAgent: Policy {
+    /// An exploratory action for `obs`, scaled to `[-1, 1]` (the trainer maps it onto the action
+    /// space and stores the scaled action in the buffer).
+    fn explore(&self, obs: &[f32], rng: &mut ChaCha8Rng) -> Result<Vec<f32>>;
+
+    /// One gradient step on `batch`; returns named metrics (cleanrl names).
+    fn update(&mut self, batch: &Batch, rng: &mut ChaCha8Rng) -> Result<Vec<(&'static str, f64)>>;
+
+    /// Writes weights, optimiser state and config into the directory `dir` (which exists).
+    fn save_model(&self, dir: &Path) -> Result<()>;
+
+    /// Reads what [`OffPolicyAgent::save_model`] wrote.
+    fn load_model(&mut self, dir: &Path) -> Result<()>;
+}
+
+/// When and how much the loop trains.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoopConfig {
+    /// Master seed.
+    pub seed: u64,
+    /// Steps of uniform random actions before learning (and before any update).
+    pub learning_starts: u64,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Environment steps between training rounds.
+    pub train_freq: u64,
+    /// Gradient steps per training round.
+    pub gradient_steps: u64,
+    /// Replay buffer capacity (transitions).
+    pub buffer_size: usize,
+    /// Metrics of the update are reported every this many updates.
+    pub log_interval_updates: u64,
+}
+
+/// Everything besides weights, optimiser state and buffer that a resumed run needs to continue
+/// bit-identically.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainState {
+    /// Environment steps taken.
+    pub num_timesteps: u64,
+    /// Gradient steps taken.
+    pub num_updates: u64,
+    /// Episodes finished.
+    pub num_episodes: u64,
+    /// Action-selection stream.
+    pub rng_action: ChaCha8Rng,
+    /// Minibatch stream.
+    pub rng_batch: ChaCha8Rng,
+    /// Update-noise stream.
+    pub rng_update: ChaCha8Rng,
+    /// True while an episode is under way.
+    pub in_episode: bool,
+    /// The reset seed of the current episode.
+    pub episode_seed: u64,
+    /// The actions applied so far in the current episode (environment units, flattened), replayed
+    /// on resume to bring the environment back to its state.
+    pub episode_actions: Vec<f32>,
+    /// Return so far in the current episode.
+    pub episode_return: f64,
+    /// Steps so far in the current episode.
+    pub episode_length: u64,
+}
+
+impl TrainState {
+    /// The state at the start of training with `seed`.
+    pub fn new(seed: u64) -> Self {
+        Self {
+            num_timesteps: 0,
+            num_updates: 0,
+            num_episodes: 0,
+            rng_action: rng_stream(seed, streams::ACTION),
+            rng_batch: rng_stream(seed, streams::BATCH),
+            rng_update: rng_stream(seed, streams::UPDATE),
+            in_episode: false,
+            episode_seed: 0,
+            episode_actions: Vec::new(),
+            episode_return: 0.0,
+            episode_length: 0,
+        }
+    }
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TrainerFile {
+    config: LoopConfig,
+    state: TrainState,
+    has_buffer: bool,
+}
+
+/// The off-policy loop: collects transitions into a [`ReplayBuffer`], trains the agent, calls
+/// the callbacks, and checkpoints or resumes exactly.
+///
+/// Order per environment step (Stable-Baselines3): act (uniform random before
+/// `learning_starts`), step, store `(obs, scaled action, reward, next_obs, terminated)`, and when
+/// `num_timesteps > learning_starts` and `num_timesteps % train_freq == 0`, take
+/// `gradient_steps` updates; then the callbacks run.
+#[derive(Debug, Clone)]
+pub struct OffPolicyTrainer {
+    /// Loop settings.
+    pub config: LoopConfig,
+    /// The replay buffer.
+    pub buffer: ReplayBuffer,
+    /// Counters and random streams.
+    pub state: TrainState,
+    batch: Batch,
+}
+
+/// What callbacks can do with the run: read the policy, save checkpoints.
+pub struct TrainerView<'a> {
+    agent: &'a dyn OffPolicyAgent,
+    trainer: &'a OffPolicyTrainer,
+}
+
+impl TrainerView<'_> {
+    /// The policy being trained.
+    pub fn policy(&self) -> &dyn Policy {
+        self.agent
+    }
+
+    /// Writes a checkpoint into `dir` (see [`OffPolicyTrainer::save_checkpoint`]).
+    pub fn save_checkpoint(&self, dir: &Path, with_buffer: bool) -> Result<()> {
+        self.trainer.save_checkpoint(self.agent, dir, with_buffer)
+    }
+
+    /// Counters and random streams.
+    pub fn state(&self) -> &TrainState {
+        &self.trainer.state
+    }
+}
+
+impl OffPolicyTrainer {
+    /// A trainer for observations of `obs_dim` and actions of `act_dim`.
+    pub fn new(config: LoopConfig, obs_dim: usize, act_dim: usize) -> Result<Self> {
+        if config.batch_size == 0 || config.train_freq == 0 {
+            return Err(Error::InvalidConfig {
+                field: "batch_size/train_freq",
+                reason: "must be at least 1".into(),
+            });
+        }
+        let buffer = ReplayBuffer::new(obs_dim, act_dim, config.buffer_size)?;
+        let state = TrainState::new(config.seed);
+        Ok(Self {
+            config,
+            buffer,
+            state,
+            batch: Batch::default(),
+        })
+    }
+
+    /// Writes a checkpoint into the directory `dir`: the agent's files under `dir/agent/`,
+    /// `dir/trainer.json` (loop config, counters, random-stream states, the current episode's
+    /// seed and actions) and, with `with_buffer`, `dir/replay.bin`. The checkpoint is built in
+    /// `dir.tmp` and renamed into place, so `dir` always holds a complete checkpoint.
+    pub fn save_checkpoint(
+        &self,
+        agent: &dyn OffPolicyAgent,
+        dir: &Path,
+        with_buffer: bool,
+    ) -> Result<()> {
+        let mut tmp_name = dir
+            .file_name()
+            .map(|n| n.to_os_string())
+            .unwrap_or_default();
+        tmp_name.push(".tmp");
+        let tmp = dir.with_file_name(tmp_name);
+        if tmp.exists() {
+            std::fs::remove_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
+        }
+        let agent_dir = tmp.join("agent");
+        std::fs::create_dir_all(&agent_dir).map_err(|e| Error::io(&agent_dir, e))?;
+        agent.save_model(&agent_dir)?;
+        if with_buffer {
+            self.buffer.save(tmp.join("replay.bin"))?;
+        }
+        let file = TrainerFile {
+            config: self.config.clone(),
+            state: self.state.clone(),
+            has_buffer: with_buffer,
+        };
+        write_json(&tmp.join("trainer.json"), &file)?;
+        if dir.exists() {
+            let mut old_name = dir
+                .file_name()
+                .map(|n| n.to_os_string())
+                .unwrap_or_default();
+            old_name.push(".old");
+            let old = dir.with_file_name(old_name);
+            if old.exists() {
+                std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
+            }
+            std::fs::rename(dir, &old).map_err(|e| Error::io(dir, e))?;
+            std::fs::rename(&tmp, dir).map_err(|e| Error::io(dir, e))?;
+            std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
+        } else {
+            std::fs::rename(&tmp, dir).map_err(|e| Error::io(dir, e))?;
+        }
+        Ok(())
+    }
+
+    /// Restores a checkpoint written by [`OffPolicyTrainer::save_checkpoint`] into `agent` and
+    /// returns the trainer. Without a saved buffer the run continues with an empty buffer (not
+    /// bit-identical to an uninterrupted run).
+    pub fn load_checkpoint(agent: &mut dyn OffPolicyAgent, dir: &Path) -> Result<Self> {
+        agent.load_model(&dir.join("agent"))?;
+        let file: TrainerFile = read_json(&dir.join("trainer.json"))?;
+        let buffer = if file.has_buffer {
+            let b = ReplayBuffer::load(dir.join("replay.bin"))?;
+            if b.capacity() != file.config.buffer_size {
+                return Err(Error::BadCheckpoint {
+                    path: dir.into(),
+                    reason: "buffer capacity differs from config".into(),
+                });
+            }
+            b
+        } else {
+            // Dimensions are only known to the agent; keep them from an empty probe.
+            return Err(Error::BadCheckpoint {
+                path: dir.into(),
+                reason: "checkpoint has no replay buffer; use load_checkpoint_with_dims".into(),
+            });
+        };
+        Ok(Self {
+            config: file.config,
+            buffer,
+            state: file.state,
+            batch: Batch::default(),
+        })
+    }
+
+    /// Like [`OffPolicyTrainer::load_checkpoint`], but accepts a checkpoint without a buffer,
+    /// starting from an empty one of the given dimensions.
+    pub fn load_checkpoint_with_dims(
+        agent: &mut dyn OffPolicyAgent,
+        dir: &Path,
+        obs_dim: usize,
+        act_dim: usize,
+    ) -> Result<Self> {
+        let file: TrainerFile = read_json(&dir.join("trainer.json"))?;
+        if file.has_buffer {
+            return Self::load_checkpoint(agent, dir);
+        }
+        agent.load_model(&dir.join("agent"))?;
+        let buffer = ReplayBuffer::new(obs_dim, act_dim, file.config.buffer_size)?;
+        Ok(Self {
+            config: file.config,
+            buffer,
+            state: file.state,
+            batch: Batch::default(),
+        })
+    }
+
+    fn start_episode<E: Environment>(&mut self, env: &mut E) -> Result<Vec<f32>> {
+        let s = &mut self.state;
+        s.episode_seed = splitmix64(self.config.seed ^ splitmix64(s.num_episodes));
+        s.in_episode = true;
+        s.episode_actions.clear();
+        s.episode_return = 0.0;
+        s.episode_length = 0;
+        env.reset(Some(s.episode_seed)).map_err(Error::environment)
+    }
+
+    /// Brings `env` back to the current episode's state by resetting with its seed and
+    /// replaying its actions; returns the current observation.
+    fn replay_episode<E: Environment>(&mut self, env: &mut E) -> Result<Vec<f32>> {
+        let act_dim = env.action_space().dim();
+        let mut obs = env
+            .reset(Some(self.state.episode_seed))
+            .map_err(Error::environment)?;
+        if act_dim == 0 || self.state.episode_actions.len() % act_dim != 0 {
+            return Err(Error::BadCheckpoint {
+                path: "trainer.json".into(),
+                reason: "episode actions do not match the action space".into(),
+            });
+        }
+        for a in self.state.episode_actions.chunks(act_dim) {
+            let s = env.step(a).map_err(Error::environment)?;
+            if s.done() {
+                return Err(Error::BadCheckpoint {
+                    path: "trainer.json".into(),
+                    reason: "replayed episode ended early: environment not deterministic".into(),
+                });
+            }
+            obs = s.obs;
+        }
+        Ok(obs)
+    }
+
+    /// Trains until `num_timesteps == total_steps` (counted from the start of training, so a
+    /// resumed run given the same total stops at the same step), or a callback stops it.
+    /// Returns the number of environment steps taken in this call.
+    pub fn learn<E: Environment, A: OffPolicyAgent>(
+        &mut self,
+        agent: &mut A,
+        env: &mut E,
+        total_steps: u64,
+        callbacks: &mut [&mut dyn Callback],
+    ) -> Result<u64> {
+        let obs_dim = env.observation_space().dim();
+        let act_space = env.action_space().clone();
+        let act_dim = act_space.dim();
+        if obs_dim != self.buffer.obs_dim() || act_dim != self.buffer.act_dim() {
+            return Err(Error::DimensionMismatch {
+                what: "environment spaces vs agent",
+                expected: self.buffer.obs_dim() + self.buffer.act_dim(),
+                got: obs_dim + act_dim,
+            });
+        }
+        if !act_space.is_bounded() {
+            return Err(Error::InvalidSpace {
+                reason: "the action space must be bounded".into(),
+            });
+        }
+        for cb in callbacks.iter_mut() {
+            cb.on_training_start(&TrainerView {
+                agent: &*agent,
+                trainer: self,
+            })?;
+        }
+        let start_step = self.state.num_timesteps;
+        let mut obs = if self.state.in_episode {
+            self.replay_episode(env)?
+        } else {
+            self.start_episode(env)?
+        };
+        let mut a_env = vec![0.0f32; act_dim];
+        let mut sps_t0 = Instant::now();
+        let mut sps_steps = 0u64;
+        let mut stopped = false;
+        while self.state.num_timesteps < total_steps && !stopped {
+            let a_scaled: Vec<f32> = if self.state.num_timesteps < self.config.learning_starts {
+                (0..act_dim)
+                    .map(|_| self.state.rng_action.random_range(-1.0f32..=1.0))
+                    .collect()
+            } else {
+                agent.explore(&obs, &mut self.state.rng_action)?
+            };
+            act_space.unscale_into(&a_scaled, &mut a_env);
+            let step = env.step(&a_env).map_err(Error::environment)?;
+            self.buffer.push(
+                &obs,
+                &a_scaled,
+                step.reward as f32,
+                &step.obs,
+                step.terminated,
+            )?;
+            let s = &mut self.state;
+            s.num_timesteps += 1;
+            s.episode_return += step.reward;
+            s.episode_length += 1;
+            s.episode_actions.extend_from_slice(&a_env);
+            sps_steps += 1;
+            let done = step.done();
+            obs = step.obs;
+
+            let mut update_metrics: Option<Vec<(&'static str, f64)>> = None;
+            if s.num_timesteps > self.config.learning_starts
+                && s.num_timesteps % self.config.train_freq == 0
+            {
+                for _ in 0..self.config.gradient_steps {
+                    self.buffer.sample_into(
+                        self.config.batch_size,
+                        &mut self.state.rng_batch,
+                        &mut self.batch,
+                    )?;
+                    let m = agent.update(&self.batch, &mut self.state.rng_update)?;
+                    self.state.num_updates += 1;
+                    if self.config.log_interval_updates > 0
+                        && self.state.num_updates % self.config.log_interval_updates == 0
+                    {
+                        let mut m = m;
+                        let dt = sps_t0.elapsed().as_secs_f64();
+                        m.push((
+                            crate::metrics::names::SPS,
+                            if dt > 0.0 { sps_steps as f64 / dt } else { 0.0 },
+                        ));
+                        sps_t0 = Instant::now();
+                        sps_steps = 0;
+                        update_metrics = Some(m);
+                    }
+                }
+            }
+            let episode = if done {
+                let info = env.episode_info();
+                let s = &mut self.state;
+                s.num_episodes += 1;
+                s.in_episode = false;
+                Some(EpisodeEnd {
+                    episode_return: s.episode_return,
+                    length: s.episode_length,
+                    terminated: step.terminated,
+                    info,
+                })
+            } else {
+                None
+            };
+            let info = StepInfo {
+                num_timesteps: self.state.num_timesteps,
+                num_updates: self.state.num_updates,
+                num_episodes: self.state.num_episodes,
+                episode: episode.as_ref(),
+                update_metrics: update_metrics.as_deref(),
+            };
+            // Start the next episode before the callbacks, so that a checkpoint taken by a
+            // callback resumes into the same episode.
+            if done && self.state.num_timesteps < total_steps {
+                obs = self.start_episode(env)?;
+            }
+            let view = TrainerView {
+                agent: &*agent,
+                trainer: self,
+            };
+            for cb in callbacks.iter_mut() {
+                if cb.on_step(&info, &view)? == Control::Stop {
+                    stopped = true;
+                }
+            }
+        }
+        let view = TrainerView {
+            agent: &*agent,
+            trainer: self,
+        };
+        for cb in callbacks.iter_mut() {
+            cb.on_training_end(&view)?;
+        }
+        Ok(self.state.num_timesteps - start_step)
+    }
+}

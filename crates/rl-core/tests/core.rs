@@ -1,0 +1,396 @@
+//! Tests of veer-rl against independent references.
+
+use candle_core::{Device, Tensor, Var};
+use candle_nn::{Optimizer, VarMap};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use veer_rl::nn::sorted_vars;
+use veer_rl::{
+    Activation, Adam, AdamConfig, BoxSpace, Environment, Mlp, Pendulum, ReplayBuffer, check_env,
+    paired_vars, soft_update,
+};
+
+/// Reference values from Gymnasium's `Pendulum-v1` equations evaluated in Python (f64).
+#[test]
+fn pendulum_matches_gymnasium_equations() {
+    let reference = [
+        (
+            -6.3012500000000005,
+            -0.8003605517850823,
+            0.5995189631248362,
+            -0.026145891922032538,
+        ),
+        (
+            -6.247533596805095,
+            -0.8040471005050417,
+            0.5945656062785968,
+            0.1234933304215946,
+        ),
+        (
+            -6.275975611200212,
+            -0.8219304154253496,
+            0.5695879143720592,
+            0.6144175351305423,
+        ),
+        (
+            -6.470958657599333,
+            -0.8582614046317238,
+            0.5132127836673406,
+            1.3416084709095868,
+        ),
+        (
+            -6.954515546313411,
+            -0.8966739972053419,
+            0.4426914757884936,
+            1.6065180586600922,
+        ),
+    ];
+    let mut env = Pendulum::new();
+    env.set_state(2.5, -0.7, 0);
+    for (u, (r, c, s, w)) in [1.5f32, -2.0, 0.3, 2.0, -0.8].into_iter().zip(reference) {
+        let st = env.step(&[u]).unwrap();
+        assert!((st.reward - r).abs() < 1e-12, "{} vs {r}", st.reward);
+        assert!((st.obs[0] as f64 - c).abs() < 1e-6);
+        assert!((st.obs[1] as f64 - s).abs() < 1e-6);
+        assert!((st.obs[2] as f64 - w).abs() < 1e-6);
+        assert!(!st.terminated && !st.truncated);
+    }
+}
+
+#[test]
+fn pendulum_truncates_at_200_and_clips_torque() {
+    let mut env = Pendulum::new();
+    env.reset(Some(3)).unwrap();
+    for i in 1..=200 {
+        let s = env.step(&[5.0]).unwrap();
+        assert!(!s.terminated);
+        assert_eq!(s.truncated, i == 200);
+    }
+    assert!(
+        env.step(&[0.0]).is_err(),
+        "step after the end must be an error"
+    );
+    // Clipping: a torque of 5 acts as 2.
+    let mut a = Pendulum::new();
+    let mut b = Pendulum::new();
+    a.set_state(0.3, 0.1, 0);
+    b.set_state(0.3, 0.1, 0);
+    assert_eq!(a.step(&[5.0]).unwrap().obs, b.step(&[2.0]).unwrap().obs);
+}
+
+#[test]
+fn pendulum_passes_the_checker() {
+    let r = check_env(&mut Pendulum::new(), 7, 3, 500).unwrap();
+    assert_eq!(r.episodes, 3);
+    assert_eq!(r.truncated, 3);
+    assert_eq!(r.steps, 600);
+}
+
+/// An environment that breaks the contract: observations outside the space.
+struct Broken(BoxSpace, BoxSpace);
+impl Environment for Broken {
+    type Error = std::io::Error;
+    fn observation_space(&self) -> &BoxSpace {
+        &self.0
+    }
+    fn action_space(&self) -> &BoxSpace {
+        &self.1
+    }
+    fn reset(&mut self, _seed: Option<u64>) -> Result<Vec<f32>, std::io::Error> {
+        Ok(vec![2.0])
+    }
+    fn step(&mut self, _a: &[f32]) -> Result<veer_rl::Step, std::io::Error> {
+        Ok(veer_rl::Step {
+            obs: vec![0.0],
+            reward: 0.0,
+            terminated: true,
+            truncated: false,
+        })
+    }
+}
+
+#[test]
+fn checker_catches_bad_env() {
+    let mut env = Broken(
+        BoxSpace::uniform(1, -1.0, 1.0).unwrap(),
+        BoxSpace::uniform(1, -1.0, 1.0).unwrap(),
+    );
+    let e = check_env(&mut env, 0, 1, 10).unwrap_err();
+    assert!(matches!(e, veer_rl::Error::EnvCheck { .. }), "{e}");
+}
+
+#[test]
+fn box_space_validates_and_scales() {
+    assert!(BoxSpace::new(vec![0.0], vec![1.0, 2.0]).is_err());
+    assert!(BoxSpace::new(vec![1.0], vec![0.0]).is_err());
+    assert!(BoxSpace::new(vec![f32::NAN], vec![0.0]).is_err());
+    let s = BoxSpace::new(vec![-2.0, 0.0], vec![2.0, 10.0]).unwrap();
+    let mut out = [0.0; 2];
+    s.unscale_into(&[-1.0, 1.0], &mut out);
+    assert_eq!(out, [-2.0, 10.0]);
+    s.unscale_into(&[0.0, 3.0], &mut out);
+    assert_eq!(out, [0.0, 10.0]);
+    let mut back = [0.0; 2];
+    s.scale_into(&[1.0, 2.5], &mut back);
+    assert_eq!(back, [0.5, -0.5]);
+}
+
+#[test]
+fn buffer_grows_lazily_and_wraps() {
+    let mut b = ReplayBuffer::new(3, 2, 10_000_000).unwrap();
+    assert_eq!(b.allocated_rows(), 0);
+    for i in 0..10 {
+        b.push(
+            &[i as f32; 3],
+            &[0.5; 2],
+            i as f32,
+            &[i as f32 + 1.0; 3],
+            i == 9,
+        )
+        .unwrap();
+    }
+    assert_eq!(b.len(), 10);
+    assert!(
+        b.allocated_rows() <= 4096,
+        "allocated {}",
+        b.allocated_rows()
+    );
+    // Small ring: the oldest entries are overwritten.
+    let mut r = ReplayBuffer::new(1, 1, 3).unwrap();
+    for i in 0..5 {
+        r.push(&[i as f32], &[0.0], i as f32, &[0.0], false)
+            .unwrap();
+    }
+    assert_eq!(r.len(), 3);
+    assert!(r.allocated_rows() <= 3);
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let s = r.sample(100, &mut rng).unwrap();
+    assert!(
+        s.rewards.iter().all(|&x| x >= 2.0),
+        "old entries remain: {:?}",
+        s.rewards
+    );
+    assert!(r.push(&[f32::NAN], &[0.0], 0.0, &[0.0], false).is_err());
+    assert!(r.push(&[0.0, 1.0], &[0.0], 0.0, &[0.0], false).is_err());
+    assert!(ReplayBuffer::new(1, 1, 0).is_err());
+}
+
+#[test]
+fn buffer_sampling_is_seeded_and_save_load_round_trips() {
+    let mut b = ReplayBuffer::new(2, 1, 50).unwrap();
+    for i in 0..70 {
+        b.push(
+            &[i as f32, -(i as f32)],
+            &[0.1 * (i % 10) as f32],
+            i as f32,
+            &[1.0, 2.0],
+            i % 7 == 0,
+        )
+        .unwrap();
+    }
+    let s1 = b.sample(32, &mut ChaCha8Rng::seed_from_u64(5)).unwrap();
+    let s2 = b.sample(32, &mut ChaCha8Rng::seed_from_u64(5)).unwrap();
+    assert_eq!(s1, s2);
+    let dir = std::env::temp_dir().join(format!("veer-rl-buf-{}", std::process::id()));
+    let path = dir.join("b.bin");
+    b.save(&path).unwrap();
+    let c = ReplayBuffer::load(&path).unwrap();
+    assert_eq!(b, c);
+    assert_eq!(c.sample(32, &mut ChaCha8Rng::seed_from_u64(5)).unwrap(), s1);
+    std::fs::remove_dir_all(&dir).ok();
+    assert!(ReplayBuffer::load(dir.join("missing.bin")).is_err());
+}
+
+fn two_mlps() -> (VarMap, VarMap) {
+    let (a, b) = (VarMap::new(), VarMap::new());
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    Mlp::new(
+        &a,
+        "q",
+        &[4, 8, 1],
+        Activation::Relu,
+        &Device::Cpu,
+        &mut rng,
+    )
+    .unwrap();
+    Mlp::new(
+        &b,
+        "q",
+        &[4, 8, 1],
+        Activation::Relu,
+        &Device::Cpu,
+        &mut rng,
+    )
+    .unwrap();
+    (a, b)
+}
+
+fn values(vm: &VarMap) -> Vec<Vec<f32>> {
+    sorted_vars(vm)
+        .unwrap()
+        .iter()
+        .map(|(_, v)| v.as_tensor().flatten_all().unwrap().to_vec1().unwrap())
+        .collect()
+}
+
+#[test]
+fn soft_update_tau_one_copies_and_tau_zero_keeps() {
+    let (t, s) = two_mlps();
+    let pairs = paired_vars(&t, &s).unwrap();
+    let before = values(&t);
+    soft_update(&pairs, 0.0).unwrap();
+    assert_eq!(values(&t), before);
+    soft_update(&pairs, 0.25).unwrap();
+    let src = values(&s);
+    for ((a, b), c) in values(&t).iter().zip(&before).zip(&src) {
+        for ((x, y), z) in a.iter().zip(b).zip(c) {
+            assert!((x - (0.25 * z + 0.75 * y)).abs() < 1e-6);
+        }
+    }
+    soft_update(&pairs, 1.0).unwrap();
+    assert_eq!(values(&t), src);
+    assert!(soft_update(&pairs, 1.5).is_err());
+    // Mismatched maps are an error.
+    let other = VarMap::new();
+    Mlp::new(
+        &other,
+        "q",
+        &[4, 9, 1],
+        Activation::Relu,
+        &Device::Cpu,
+        &mut ChaCha8Rng::seed_from_u64(0),
+    )
+    .unwrap();
+    assert!(paired_vars(&t, &other).is_err());
+}
+
+#[test]
+fn seeded_init_is_reproducible_and_in_bounds() {
+    let (a, _) = two_mlps();
+    let (b, _) = two_mlps();
+    assert_eq!(values(&a), values(&b));
+    for (name, v) in sorted_vars(&a).unwrap() {
+        let bound = if name.starts_with("q.0") {
+            0.5
+        } else {
+            1.0 / 8f32.sqrt()
+        };
+        let x: Vec<f32> = v.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
+        assert!(x.iter().all(|x| x.abs() <= bound), "{name}");
+    }
+}
+
+/// Our Adam (in place on CPU) against candle's AdamW with weight decay 0.
+#[test]
+fn adam_matches_candle_adamw_without_decay() {
+    let mk = || {
+        Var::from_tensor(
+            &Tensor::new(&[[0.5f32, -1.0, 2.0], [0.1, 0.2, -0.3]], &Device::Cpu).unwrap(),
+        )
+        .unwrap()
+    };
+    let (w1, w2) = (mk(), mk());
+    let x = Tensor::new(&[[1.0f32, 2.0], [-1.0, 0.5], [0.3, 0.3]], &Device::Cpu).unwrap();
+    let cfg = AdamConfig {
+        lr: 0.01,
+        ..Default::default()
+    };
+    let mut ours = Adam::new(vec![("w".into(), w1.clone())], cfg).unwrap();
+    let params = candle_nn::ParamsAdamW {
+        lr: 0.01,
+        weight_decay: 0.0,
+        ..Default::default()
+    };
+    let mut theirs = candle_nn::AdamW::new(vec![w2.clone()], params).unwrap();
+    for _ in 0..50 {
+        let l1 = w1
+            .as_tensor()
+            .matmul(&x)
+            .unwrap()
+            .sqr()
+            .unwrap()
+            .sum_all()
+            .unwrap();
+        ours.step(&l1.backward().unwrap()).unwrap();
+        let l2 = w2
+            .as_tensor()
+            .matmul(&x)
+            .unwrap()
+            .sqr()
+            .unwrap()
+            .sum_all()
+            .unwrap();
+        theirs.step(&l2.backward().unwrap()).unwrap();
+    }
+    let a: Vec<f32> = w1.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
+    let b: Vec<f32> = w2.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() < 1e-5, "{a:?} vs {b:?}");
+    }
+    // State round trip.
+    let st = ours.state_tensors("o.").unwrap();
+    let mut again = Adam::new(vec![("w".into(), w1.clone())], cfg).unwrap();
+    again.load_state_tensors("o.", &st).unwrap();
+    assert_eq!(again.step_count(), 50);
+    assert_eq!(
+        again.state_tensors("o.").unwrap()["o.w.m"]
+            .to_vec2::<f32>()
+            .unwrap(),
+        st["o.w.m"].to_vec2::<f32>().unwrap()
+    );
+}
+
+/// The fused CPU Linear(+ReLU) op against candle's own ops: outputs and gradients.
+#[test]
+fn fused_linear_matches_candle_ops() {
+    let vm = VarMap::new();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mlp = Mlp::new(
+        &vm,
+        "m",
+        &[5, 16, 16, 3],
+        Activation::Relu,
+        &Device::Cpu,
+        &mut rng,
+    )
+    .unwrap();
+    let xv: Vec<f32> = (0..7 * 5)
+        .map(|i| ((i * 37 % 11) as f32 - 5.0) * 0.3)
+        .collect();
+    let x = Var::from_tensor(&Tensor::from_vec(xv, (7, 5), &Device::Cpu).unwrap()).unwrap();
+    let w = Tensor::new(&[1.0f32, -2.0, 0.5], &Device::Cpu).unwrap();
+    let loss = |y: Tensor| {
+        y.broadcast_mul(&w)
+            .unwrap()
+            .sqr()
+            .unwrap()
+            .sum_all()
+            .unwrap()
+    };
+    let y1 = mlp.forward(x.as_tensor()).unwrap();
+    let y2 = mlp.forward_reference(x.as_tensor()).unwrap();
+    let close = |a: &Tensor, b: &Tensor| {
+        let a: Vec<f32> = a.flatten_all().unwrap().to_vec1().unwrap();
+        let b: Vec<f32> = b.flatten_all().unwrap().to_vec1().unwrap();
+        assert_eq!(a.len(), b.len());
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x - y).abs() <= 1e-5 * (1.0 + y.abs()), "{x} vs {y}");
+        }
+    };
+    close(&y1, &y2);
+    close(&mlp.forward_no_grad(x.as_tensor()).unwrap(), &y2);
+    let g1 = loss(y1).backward().unwrap();
+    let g2 = loss(y2).backward().unwrap();
+    for (_, v) in sorted_vars(&vm).unwrap() {
+        close(g1.get(&v).unwrap(), g2.get(&v).unwrap());
+    }
+    close(g1.get(&x).unwrap(), g2.get(&x).unwrap());
+    // Input-only tracking: the input gradient, no weight gradients.
+    let g3 = loss(mlp.forward_fixed_weights(x.as_tensor()).unwrap())
+        .backward()
+        .unwrap();
+    close(g3.get(&x).unwrap(), g2.get(&x).unwrap());
+    for (_, v) in sorted_vars(&vm).unwrap() {
+        assert!(g3.get(&v).is_none());
+    }
+}

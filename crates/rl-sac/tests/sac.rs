@@ -1,0 +1,329 @@
+//! Correctness tests of SAC.
+
+use candle_core::{Device, Tensor};
+use veer_rl::nn::sorted_vars;
+use veer_rl::{Batch, Environment, MemorySink, MetricsCallback, Pendulum, ToyReach, evaluate};
+use veer_sac::{EntCoef, Sac, SacConfig, tanh_gaussian_log_prob};
+
+fn small(seed: u64) -> SacConfig {
+    SacConfig {
+        seed,
+        net_arch: vec![32, 32],
+        batch_size: 32,
+        learning_starts: 50,
+        buffer_size: 10_000,
+        log_interval_updates: 10,
+        ..SacConfig::default()
+    }
+}
+
+fn tmpdir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("veer-sac-{name}-{}", std::process::id()));
+    std::fs::remove_dir_all(&d).ok();
+    d
+}
+
+fn weights(sac: &Sac) -> Vec<Vec<f32>> {
+    let mut out = Vec::new();
+    for vm in [
+        sac.nets.actor_varmap(),
+        sac.nets.critic_varmap(),
+        sac.nets.target_varmap(),
+    ] {
+        for (_, v) in sorted_vars(vm).unwrap() {
+            out.push(v.as_tensor().flatten_all().unwrap().to_vec1().unwrap());
+        }
+    }
+    out
+}
+
+/// log-density of a = tanh(u), u ~ N(mean, std), against a numerical reference: the Gaussian
+/// log-density of u minus log |d tanh(u)/du| by central differences, in f64.
+#[test]
+fn tanh_log_prob_matches_numerical_reference() {
+    let means = [0.3f64, -1.2, 2.0, 0.0];
+    let log_stds = [-0.5f64, 0.2, -1.0, 1.0];
+    let epss = [0.7f64, -1.5, 2.2, -0.1];
+    let u: Vec<f64> = (0..4)
+        .map(|i| means[i] + log_stds[i].exp() * epss[i])
+        .collect();
+    let t = |v: &[f64]| {
+        Tensor::new(
+            v.iter().map(|&x| x as f32).collect::<Vec<_>>(),
+            &Device::Cpu,
+        )
+        .unwrap()
+        .reshape((2, 2))
+        .unwrap()
+    };
+    let lp = tanh_gaussian_log_prob(&t(&epss), &t(&log_stds), &t(&u))
+        .unwrap()
+        .to_vec2::<f32>()
+        .unwrap();
+    for row in 0..2 {
+        let mut reference = 0.0;
+        for j in 0..2 {
+            let i = row * 2 + j;
+            let std = log_stds[i].exp();
+            let z = (u[i] - means[i]) / std;
+            let gauss = -0.5 * z * z - std.ln() - 0.5 * (2.0 * std::f64::consts::PI).ln();
+            let h = 1e-6;
+            let deriv = ((u[i] + h).tanh() - (u[i] - h).tanh()) / (2.0 * h);
+            reference += gauss - deriv.ln();
+        }
+        assert!(
+            (lp[row][0] as f64 - reference).abs() < 1e-3 * (1.0 + reference.abs()),
+            "row {row}: {} vs {reference}",
+            lp[row][0]
+        );
+    }
+}
+
+/// The target masks only `terminated`: a terminated transition's target is its reward; a
+/// truncated one (terminated = 0) bootstraps.
+#[test]
+fn target_masks_terminated_and_bootstraps_truncated() {
+    let env = ToyReach::default();
+    let sac = Sac::new(
+        small(0),
+        env.observation_space(),
+        env.action_space(),
+        &Device::Cpu,
+    )
+    .unwrap();
+    let dev = Device::Cpu;
+    let next_obs = Tensor::new(&[[0.5f32], [0.5]], &dev).unwrap();
+    let rew = Tensor::new(&[[1.0f32], [1.0]], &dev).unwrap();
+    let term = Tensor::new(&[[1.0f32], [0.0]], &dev).unwrap();
+    let eps = Tensor::new(&[[0.3f32], [0.3]], &dev).unwrap();
+    let y = sac
+        .nets
+        .td_target(&next_obs, &rew, &term, &eps, 0.1)
+        .unwrap()
+        .to_vec2::<f32>()
+        .unwrap();
+    assert_eq!(y[0][0], 1.0, "terminated: no bootstrap");
+    assert_ne!(y[1][0], 1.0, "not terminated: bootstraps");
+    // Same next state, same noise: y1 - r = gamma * (min Q' - alpha log pi).
+    let boot = (y[1][0] - 1.0) / 0.99;
+    let term0 = Tensor::new(&[[0.0f32], [0.0]], &dev).unwrap();
+    let rew0 = Tensor::new(&[[0.0f32], [0.0]], &dev).unwrap();
+    let y0 = sac
+        .nets
+        .td_target(&next_obs, &rew0, &term0, &eps, 0.1)
+        .unwrap()
+        .to_vec2::<f32>()
+        .unwrap();
+    assert!((y0[0][0] / 0.99 - boot).abs() < 1e-5);
+}
+
+/// The trainer stores truncation as terminated = 0 with the real final observation.
+#[test]
+fn trainer_stores_truncation_as_not_terminated() {
+    let mut env = ToyReach {
+        max_steps: 10,
+        ..Default::default()
+    };
+    let mut cfg = small(1);
+    cfg.learning_starts = 1000;
+    let mut sac = Sac::new(
+        cfg,
+        env.observation_space(),
+        env.action_space(),
+        &Device::Cpu,
+    )
+    .unwrap();
+    sac.learn(&mut env, 30, &mut []).unwrap();
+    let all = sac
+        .trainer
+        .buffer
+        .sample(
+            2000,
+            &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0),
+        )
+        .unwrap();
+    assert!(all.terminated.iter().all(|&t| t == 0.0));
+    // With termination on, terminal transitions are stored with 1.
+    let mut env = ToyReach {
+        terminate_radius: 0.3,
+        max_steps: 50,
+        ..Default::default()
+    };
+    let mut cfg = small(2);
+    cfg.learning_starts = 1000;
+    let mut sac = Sac::new(
+        cfg,
+        env.observation_space(),
+        env.action_space(),
+        &Device::Cpu,
+    )
+    .unwrap();
+    sac.learn(&mut env, 500, &mut []).unwrap();
+    let all = sac
+        .trainer
+        .buffer
+        .sample(
+            5000,
+            &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0),
+        )
+        .unwrap();
+    for (x, t) in all.next_obs.iter().zip(&all.terminated) {
+        assert_eq!(*t == 1.0, x.abs() < 0.3, "x' = {x}");
+    }
+}
+
+#[test]
+fn save_then_load_gives_identical_actions() {
+    let mut env = ToyReach::default();
+    let mut sac = Sac::new(
+        small(3),
+        env.observation_space(),
+        env.action_space(),
+        &Device::Cpu,
+    )
+    .unwrap();
+    sac.learn(&mut env, 200, &mut []).unwrap();
+    let dir = tmpdir("saveload");
+    sac.save(&dir).unwrap();
+    let loaded = Sac::load(&dir, &Device::Cpu).unwrap();
+    for x in [-0.9f32, -0.2, 0.0, 0.4, 0.99] {
+        assert_eq!(
+            sac.act(&[x], true).unwrap(),
+            loaded.act(&[x], true).unwrap()
+        );
+    }
+    assert_eq!(weights(&sac), weights(&loaded));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+fn run_returns(seed: u64, steps: u64) -> (Vec<f64>, Vec<Vec<f32>>) {
+    let mut env = ToyReach::default();
+    let mut sac = Sac::new(
+        small(seed),
+        env.observation_space(),
+        env.action_space(),
+        &Device::Cpu,
+    )
+    .unwrap();
+    let mut mem = MetricsCallback::new(vec![Box::new(MemorySink::default())]);
+    sac.learn(&mut env, steps, &mut [&mut mem]).unwrap();
+    let r = evaluate(&sac, &mut ToyReach::default(), 5, 99, true, 100).unwrap();
+    (r.returns, weights(&sac))
+}
+
+#[test]
+fn same_seed_gives_bit_identical_runs() {
+    let (r1, w1) = run_returns(7, 300);
+    let (r2, w2) = run_returns(7, 300);
+    assert_eq!(r1, r2);
+    assert_eq!(w1, w2);
+    let (_, w3) = run_returns(8, 300);
+    assert_ne!(w1, w3);
+}
+
+/// Killing and resuming from a checkpoint (mid-episode, with buffer) gives the same final
+/// weights and evaluation as an uninterrupted run.
+#[test]
+fn resume_from_checkpoint_is_bit_identical() {
+    let steps = 400;
+    let mut cfg = small(11);
+    cfg.ent_coef = EntCoef::Auto { initial: 1.0 };
+    let mut env = ToyReach::default();
+    let mut full = Sac::new(
+        cfg.clone(),
+        env.observation_space(),
+        env.action_space(),
+        &Device::Cpu,
+    )
+    .unwrap();
+    full.learn(&mut env, steps, &mut []).unwrap();
+
+    let dir = tmpdir("resume");
+    let mut env = ToyReach::default();
+    let mut first = Sac::new(
+        cfg,
+        env.observation_space(),
+        env.action_space(),
+        &Device::Cpu,
+    )
+    .unwrap();
+    first.learn(&mut env, 215, &mut []).unwrap(); // mid-episode (episodes are 30 steps)
+    first.save_checkpoint(&dir, true).unwrap();
+    drop(first);
+    let mut resumed = Sac::load(&dir, &Device::Cpu).unwrap();
+    let mut env = ToyReach::default();
+    resumed.learn(&mut env, steps, &mut []).unwrap();
+    assert_eq!(weights(&full), weights(&resumed));
+    assert_eq!(full.nets.alpha().unwrap(), resumed.nets.alpha().unwrap());
+    assert_eq!(full.trainer.state, resumed.trainer.state);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// CI's smoke test: a short training improves the deterministic return on ToyReach.
+#[test]
+fn smoke_learning_improves() {
+    let mut env = ToyReach::default();
+    let mut cfg = small(0);
+    cfg.net_arch = vec![64, 64];
+    cfg.batch_size = 64;
+    let mut sac = Sac::new(
+        cfg,
+        env.observation_space(),
+        env.action_space(),
+        &Device::Cpu,
+    )
+    .unwrap();
+    let before = evaluate(&sac, &mut ToyReach::default(), 20, 5, true, 100)
+        .unwrap()
+        .mean_return;
+    sac.learn(&mut env, 1500, &mut []).unwrap();
+    let after = evaluate(&sac, &mut ToyReach::default(), 20, 5, true, 100)
+        .unwrap()
+        .mean_return;
+    assert!(
+        after > before + 1.0 && after > -3.0,
+        "before {before}, after {after}"
+    );
+}
+
+#[test]
+fn bad_inputs_are_errors() {
+    let env = Pendulum::new();
+    let sac = Sac::new(
+        small(0),
+        env.observation_space(),
+        env.action_space(),
+        &Device::Cpu,
+    )
+    .unwrap();
+    assert!(sac.act(&[0.0, 1.0], true).is_err());
+    let bad = SacConfig {
+        gamma: 1.5,
+        ..SacConfig::default()
+    };
+    assert!(
+        Sac::new(
+            bad,
+            env.observation_space(),
+            env.action_space(),
+            &Device::Cpu
+        )
+        .is_err()
+    );
+    assert!(Sac::load(tmpdir("nothing"), &Device::Cpu).is_err());
+    let _ = Batch::default();
+}
+
+#[test]
+fn paper_preset() {
+    let p = SacConfig::paper();
+    assert_eq!(
+        (p.learning_rate, p.batch_size, p.buffer_size),
+        (5e-5, 512, 10_000_000)
+    );
+    assert_eq!(p.ent_coef, EntCoef::Fixed(0.1));
+    assert_eq!(p.net_arch, vec![256, 256]);
+    let s = serde_json::to_string(&p).unwrap();
+    assert_eq!(serde_json::from_str::<SacConfig>(&s).unwrap(), p);
+    assert!(serde_json::from_str::<SacConfig>(r#"{"unknown": 1}"#).is_err());
+}

@@ -1,0 +1,374 @@
+//! Planning on the iiwa benchmark problem set (`tests/data/iiwa_problems.json`), all in one
+//! criterion group so the ratios come from one run:
+//!
+//! - (a) end to end, as a user would assemble each today: ours (`RrtConnect`, certified motion
+//!   validation, our collision check) against the `rrt` crate (openrr) with `k` FK and parry
+//!   capsule/cylinder-vs-ball queries on the same primitives URDF;
+//! - (b) planner against planner, both given our collision check (the `rrt` crate validates vertices
+//!   only, as it does).
+//!
+//! Each criterion iteration plans one problem (cycling through the set, a new seed each time), so
+//! the reported time is the mean per plan. Before measuring, a summary with the median and p95 per
+//! plan, checks per plan, solved counts, dense re-check failures (0.01 rad) and the share of time
+//! spent in collision checking is printed to stderr.
+
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use std::cell::{Cell, RefCell};
+use std::f64::consts::FRAC_PI_2;
+use std::hint::black_box;
+use std::time::Instant;
+
+use common::{ArmValidity, IiwaChecker, MARGIN_M, Primitive, Problem, dense_check, load_problems};
+use criterion::{Criterion, criterion_group, criterion_main};
+use parry3d_f64::math::{Pose, Rotation, Vector};
+use parry3d_f64::shape::{Ball, Capsule, Cylinder, Shape};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use veer_kinematics::Robot;
+use veer_rrt::{
+    ClearanceMotionValidator, JointSpace, PlannerConfig, RrtConnect, StateValidityChecker,
+};
+
+/// The `rrt` crate's extension step, rad (its only parameter besides the try budget).
+const PEER_EXTEND_RAD: f64 = 0.2;
+const PEER_MAX_TRY: usize = 20_000;
+
+/// The peer's collision check: `k` FK of the primitives URDF plus parry distance queries.
+struct PeerChecker {
+    chain: k::Chain<f64>,
+    /// (k node index, shape, link_from_shape)
+    shapes: Vec<(usize, Box<dyn Shape>, Pose)>,
+    balls: Vec<(Pose, Ball)>,
+}
+
+impl PeerChecker {
+    fn new(robot: &Robot, problem: &Problem) -> Self {
+        let urdf = common::data_dir().join("../../../../assets/kuka_iiwa/kuka_iiwa.urdf");
+        let chain = k::Chain::<f64>::from_urdf_file(&urdf).expect("k loads the URDF");
+        let names: Vec<String> = chain
+            .iter()
+            .map(|n| {
+                n.link()
+                    .as_ref()
+                    .map(|l| l.name.clone())
+                    .unwrap_or_default()
+            })
+            .collect();
+        let mut shapes: Vec<(usize, Box<dyn Shape>, Pose)> = Vec::new();
+        for p in common::primitives(robot) {
+            let node = names
+                .iter()
+                .position(|n| *n == p.name)
+                .expect("link in k's chain");
+            match p.shape {
+                Primitive::Capsule { p0, p1, radius_m } => shapes.push((
+                    node,
+                    Box::new(Capsule::new(
+                        Vector::new(p0.x, p0.y, p0.z),
+                        Vector::new(p1.x, p1.y, p1.z),
+                        radius_m,
+                    )),
+                    Pose::IDENTITY,
+                )),
+                Primitive::Cylinder {
+                    center,
+                    half_length_m,
+                    radius_m,
+                } => shapes.push((
+                    node,
+                    Box::new(Cylinder::new(half_length_m, radius_m)),
+                    // parry's cylinder is along y, the URDF's along z
+                    Pose::from_parts(
+                        Vector::new(center.x, center.y, center.z),
+                        Rotation::from_rotation_x(FRAC_PI_2),
+                    ),
+                )),
+            }
+        }
+        let balls = problem
+            .spheres
+            .iter()
+            .map(|s| {
+                (
+                    Pose::translation(s.center_m[0], s.center_m[1], s.center_m[2]),
+                    Ball::new(s.radius_m),
+                )
+            })
+            .collect();
+        Self {
+            chain,
+            shapes,
+            balls,
+        }
+    }
+
+    fn is_free(&self, q: &[f64]) -> bool {
+        if self.chain.set_joint_positions(q).is_err() {
+            return false;
+        }
+        let transforms = self.chain.update_transforms();
+        for (node, shape, local) in &self.shapes {
+            let t = &transforms[*node];
+            let r = t.rotation;
+            let pose = Pose::from_parts(
+                Vector::new(t.translation.x, t.translation.y, t.translation.z),
+                Rotation::from_xyzw(r.i, r.j, r.k, r.w),
+            ) * *local;
+            for (bp, ball) in &self.balls {
+                match parry3d_f64::query::distance(&pose, shape.as_ref(), bp, ball) {
+                    Ok(d) if d.distance >= MARGIN_M => {}
+                    _ => return false,
+                }
+            }
+        }
+        true
+    }
+}
+
+/// The `rrt` crate's planner with any vertex check; returns the path or `None`.
+fn peer_plan(
+    p: &Problem,
+    seed: u64,
+    lower: &[f64],
+    upper: &[f64],
+    mut is_free: impl FnMut(&[f64]) -> bool,
+) -> Option<Vec<Vec<f64>>> {
+    let rng = RefCell::new(ChaCha8Rng::seed_from_u64(seed));
+    let sample = || {
+        let mut r = rng.borrow_mut();
+        lower
+            .iter()
+            .zip(upper)
+            .map(|(l, u)| r.random_range(*l..*u))
+            .collect::<Vec<f64>>()
+    };
+    rrt::dual_rrt_connect(
+        &p.start,
+        &p.goal,
+        |q: &[f64]| is_free(q),
+        sample,
+        PEER_EXTEND_RAD,
+        PEER_MAX_TRY,
+    )
+    .ok()
+}
+
+/// Ours: planner, certified motion validator and checker, built once per problem set.
+struct Ours {
+    space: JointSpace,
+    planner: RrtConnect,
+    motion: ClearanceMotionValidator,
+    checkers: Vec<ArmValidity>,
+}
+
+impl Ours {
+    fn new(robot: &Robot, problems: &[Problem]) -> Self {
+        let checkers: Vec<ArmValidity> = problems
+            .iter()
+            .map(|p| ArmValidity::new(robot.clone(), &p.spheres))
+            .collect();
+        let rates = checkers[0].rates();
+        Self {
+            space: JointSpace::new(robot.lower_limits(), robot.upper_limits()).expect("limits"),
+            planner: RrtConnect::new(PlannerConfig {
+                range: 1.0,
+                max_time_s: 10.0,
+                max_iterations: 1_000_000,
+                ..PlannerConfig::default()
+            })
+            .expect("config"),
+            motion: ClearanceMotionValidator::new(rates, 1e-4).expect("rates"),
+            checkers,
+        }
+    }
+
+    fn plan(&mut self, i: usize, p: &Problem, seed: u64) -> Option<veer_rrt::Solution> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        self.planner
+            .solve(
+                &self.space,
+                &mut self.checkers[i],
+                &mut self.motion,
+                &p.start,
+                &p.goal,
+                &mut rng,
+            )
+            .ok()
+    }
+}
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+fn summary(robot: &Robot, problems: &[Problem], ours: &mut Ours, peers: &[PeerChecker]) {
+    let lower = robot.lower_limits();
+    let upper = robot.upper_limits();
+    let seeds = 5u64;
+    let n = problems.len() as u64 * seeds;
+    // per-check cost of each collision check, on random configurations
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let qs: Vec<Vec<f64>> = (0..2000)
+        .map(|_| {
+            lower
+                .iter()
+                .zip(&upper)
+                .map(|(l, u)| rng.random_range(*l..*u))
+                .collect()
+        })
+        .collect();
+    let t = Instant::now();
+    let mut acc = 0usize;
+    for q in &qs {
+        acc += ours.checkers[0].clearance(q).is_some_and(|c| c > 0.0) as usize;
+    }
+    let ours_check_s = t.elapsed().as_secs_f64() / qs.len() as f64;
+    let t = Instant::now();
+    for q in &qs {
+        acc += peers[0].is_free(q) as usize;
+    }
+    let peer_check_s = t.elapsed().as_secs_f64() / qs.len() as f64;
+    black_box(acc);
+
+    let report = |name: &str,
+                  times: &mut Vec<f64>,
+                  checks: &mut Vec<f64>,
+                  solved: u64,
+                  unsafe_paths: u64,
+                  check_s: f64| {
+        let mean_t = times.iter().sum::<f64>() / times.len() as f64;
+        let mean_c = checks.iter().sum::<f64>() / checks.len() as f64;
+        eprintln!(
+            "{name:<34} solved {solved}/{n}, unsafe on dense re-check {unsafe_paths}, median {:.1} us, p95 {:.1} us, \
+             median checks/plan {:.0}, collision-check share {:.0} %",
+            1e6 * percentile(times, 0.5),
+            1e6 * percentile(times, 0.95),
+            percentile(checks, 0.5),
+            100.0 * (mean_c * check_s / mean_t).min(1.0),
+        );
+    };
+
+    let (mut times, mut checks, mut solved, mut bad) = (Vec::new(), Vec::new(), 0, 0);
+    for s in 0..seeds {
+        for (i, p) in problems.iter().enumerate() {
+            let t = Instant::now();
+            let sol = ours.plan(i, p, s);
+            times.push(t.elapsed().as_secs_f64());
+            if let Some(sol) = sol {
+                solved += 1;
+                checks.push(sol.stats.validity_checks as f64);
+                let mut ind = IiwaChecker::new(robot.clone(), p.spheres.clone());
+                bad += dense_check(&mut ind, &sol.path.to_vecs(), 0.01).is_some() as u64;
+            }
+        }
+    }
+    report(
+        "ours (veer-rrt + our check)",
+        &mut times,
+        &mut checks,
+        solved,
+        bad,
+        ours_check_s,
+    );
+
+    for (label, use_ours) in [
+        ("rrt crate + k + parry", false),
+        ("rrt crate + our check", true),
+    ] {
+        let (mut times, mut checks, mut solved, mut bad) = (Vec::new(), Vec::new(), 0, 0);
+        for s in 0..seeds {
+            for (i, p) in problems.iter().enumerate() {
+                let count = Cell::new(0u64);
+                let t = Instant::now();
+                let path = if use_ours {
+                    let c = &mut ours.checkers[i];
+                    peer_plan(p, s, &lower, &upper, |q| {
+                        count.set(count.get() + 1);
+                        c.is_valid(q)
+                    })
+                } else {
+                    peer_plan(p, s, &lower, &upper, |q| {
+                        count.set(count.get() + 1);
+                        peers[i].is_free(q)
+                    })
+                };
+                times.push(t.elapsed().as_secs_f64());
+                if let Some(path) = path {
+                    solved += 1;
+                    checks.push(count.get() as f64);
+                    let mut ind = IiwaChecker::new(robot.clone(), p.spheres.clone());
+                    bad += dense_check(&mut ind, &path, 0.01).is_some() as u64;
+                }
+            }
+        }
+        report(
+            label,
+            &mut times,
+            &mut checks,
+            solved,
+            bad,
+            if use_ours { ours_check_s } else { peer_check_s },
+        );
+    }
+    eprintln!(
+        "per check: ours {:.0} ns (clearance), k + parry {:.0} ns (boolean)",
+        1e9 * ours_check_s,
+        1e9 * peer_check_s
+    );
+}
+
+fn bench_plan(c: &mut Criterion) {
+    let set = load_problems();
+    let problems = set.problems;
+    let robot = Robot::kuka_iiwa();
+    let lower = robot.lower_limits();
+    let upper = robot.upper_limits();
+    let mut ours = Ours::new(&robot, &problems);
+    let peers: Vec<PeerChecker> = problems
+        .iter()
+        .map(|p| PeerChecker::new(&robot, p))
+        .collect();
+    summary(&robot, &problems, &mut ours, &peers);
+
+    let mut group = c.benchmark_group("iiwa_plan");
+    let mut k = 0u64;
+    group.bench_function("a_ours_end_to_end", |b| {
+        b.iter(|| {
+            k += 1;
+            let i = (k % problems.len() as u64) as usize;
+            black_box(ours.plan(i, &problems[i], k))
+        })
+    });
+    let mut k = 0u64;
+    group.bench_function("a_rrt_crate_k_parry_end_to_end", |b| {
+        b.iter(|| {
+            k += 1;
+            let i = (k % problems.len() as u64) as usize;
+            black_box(peer_plan(&problems[i], k, &lower, &upper, |q| {
+                peers[i].is_free(q)
+            }))
+        })
+    });
+    let mut k = 0u64;
+    group.bench_function("b_rrt_crate_with_our_check", |b| {
+        b.iter(|| {
+            k += 1;
+            let i = (k % problems.len() as u64) as usize;
+            let c = &mut ours.checkers[i];
+            black_box(peer_plan(&problems[i], k, &lower, &upper, |q| {
+                c.is_valid(q)
+            }))
+        })
+    });
+    group.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(30).measurement_time(std::time::Duration::from_secs(4));
+    targets = bench_plan
+}
+criterion_main!(benches);

@@ -1,0 +1,357 @@
+//! Nearest-neighbour search over states kept in one flat array.
+//!
+//! The structures store indices, not states: state `i` is `states[i * d..(i + 1) * d]` of the
+//! caller's flat storage, and states are inserted in order `0, 1, 2, ...` right after they are
+//! appended. [`LinearScan`] wins for small trees, [`KdTree`] for large ones, and [`AutoNearest`]
+//! switches from one to the other at a threshold (the planners' default).
+
+use crate::space::ConfigurationSpace;
+
+/// A nearest-neighbour structure over the flat state storage of a tree.
+pub trait NearestNeighbors {
+    /// Forgets every state.
+    fn clear(&mut self);
+
+    /// Number of states inserted.
+    fn len(&self) -> usize;
+
+    /// Whether no state was inserted.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Registers state `index` (which must be `self.len()`), already stored in `states`.
+    fn insert<S: ConfigurationSpace + ?Sized>(&mut self, space: &S, states: &[f64], index: usize);
+
+    /// The stored state nearest to `query` and its distance, or `None` when empty.
+    fn nearest<S: ConfigurationSpace + ?Sized>(
+        &mut self,
+        space: &S,
+        states: &[f64],
+        query: &[f64],
+    ) -> Option<(usize, f64)>;
+}
+
+/// Scans every state. No overhead per insertion; best below a hundred states or so.
+#[derive(Debug, Clone, Default)]
+pub struct LinearScan {
+    len: usize,
+}
+
+impl LinearScan {
+    /// An empty scan.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+impl NearestNeighbors for LinearScan {
+    fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    fn len(&self) -> usize {
+        self.len
+    }
+
+    fn insert<S: ConfigurationSpace + ?Sized>(
+        &mut self,
+        _space: &S,
+        _states: &[f64],
+        index: usize,
+    ) {
+        debug_assert_eq!(index, self.len);
+        self.len = index + 1;
+    }
+
+    fn nearest<S: ConfigurationSpace + ?Sized>(
+        &mut self,
+        space: &S,
+        states: &[f64],
+        query: &[f64],
+    ) -> Option<(usize, f64)> {
+        let d = query.len();
+        let mut best = None;
+        let mut best_d = f64::INFINITY;
+        for (i, s) in states[..self.len * d].chunks_exact(d).enumerate() {
+            let dist = space.distance(query, s);
+            if dist < best_d {
+                best_d = dist;
+                best = Some(i);
+            }
+        }
+        best.map(|i| (i, best_d))
+    }
+}
+
+const NONE: u32 = u32::MAX;
+
+#[derive(Debug, Clone, Copy)]
+struct KdNode {
+    axis: u32,
+    left: u32,
+    right: u32,
+}
+
+/// An incremental kd-tree with periodic rebalancing.
+///
+/// New states descend to a leaf (cycling the split axis); whenever the size doubles the tree is
+/// rebuilt balanced (median split on the axis of widest spread), so insertion is amortised
+/// `O(log n)`. The search prunes with [`ConfigurationSpace::axis_gap`], so it is exact for any space
+/// whose `axis_gap` is a valid lower bound (wrapping axes included), and degrades to a full scan,
+/// still exact, for a space that keeps the default.
+#[derive(Debug, Clone, Default)]
+pub struct KdTree {
+    nodes: Vec<KdNode>,
+    root: u32,
+    next_rebuild: usize,
+    stack: Vec<(u32, f64)>,
+    order: Vec<u32>,
+}
+
+impl KdTree {
+    /// An empty tree.
+    pub fn new() -> Self {
+        Self {
+            root: NONE,
+            next_rebuild: 16,
+            ..Self::default()
+        }
+    }
+
+    /// Depth of the deepest leaf (for tests and diagnostics).
+    pub fn depth(&self) -> usize {
+        let mut max = 0;
+        let mut stack = vec![(self.root, 1usize)];
+        while let Some((n, depth)) = stack.pop() {
+            if n == NONE {
+                continue;
+            }
+            max = max.max(depth);
+            let node = self.nodes[n as usize];
+            stack.push((node.left, depth + 1));
+            stack.push((node.right, depth + 1));
+        }
+        max
+    }
+
+    fn rebuild<S: ConfigurationSpace + ?Sized>(&mut self, space: &S, states: &[f64]) {
+        let d = space.dimension();
+        let n = self.nodes.len();
+        self.order.clear();
+        self.order.extend(0..n as u32);
+        let mut order = std::mem::take(&mut self.order);
+        self.root = self.build(states, d, &mut order);
+        self.order = order;
+        self.next_rebuild = (2 * n).max(16);
+    }
+
+    fn build(&mut self, states: &[f64], d: usize, ids: &mut [u32]) -> u32 {
+        if ids.is_empty() {
+            return NONE;
+        }
+        // axis of widest spread
+        let mut axis = 0;
+        let mut widest = -1.0;
+        for k in 0..d {
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for &i in ids.iter() {
+                let x = states[i as usize * d + k];
+                lo = lo.min(x);
+                hi = hi.max(x);
+            }
+            if hi - lo > widest {
+                widest = hi - lo;
+                axis = k;
+            }
+        }
+        let mid = ids.len() / 2;
+        ids.select_nth_unstable_by(mid, |&a, &b| {
+            states[a as usize * d + axis].total_cmp(&states[b as usize * d + axis])
+        });
+        // invariant used by the search: left <= split <= right (ties may sit on either side)
+        self.link(states, d, ids, mid, axis)
+    }
+
+    fn link(&mut self, states: &[f64], d: usize, ids: &mut [u32], mid: usize, axis: usize) -> u32 {
+        let node = ids[mid];
+        let (left, rest) = ids.split_at_mut(mid);
+        let right = &mut rest[1..];
+        let l = self.build(states, d, left);
+        let r = self.build(states, d, right);
+        self.nodes[node as usize] = KdNode {
+            axis: axis as u32,
+            left: l,
+            right: r,
+        };
+        node
+    }
+}
+
+impl NearestNeighbors for KdTree {
+    fn clear(&mut self) {
+        self.nodes.clear();
+        self.root = NONE;
+        self.next_rebuild = 16;
+    }
+
+    fn len(&self) -> usize {
+        self.nodes.len()
+    }
+
+    fn insert<S: ConfigurationSpace + ?Sized>(&mut self, space: &S, states: &[f64], index: usize) {
+        debug_assert_eq!(index, self.nodes.len());
+        let d = space.dimension();
+        self.nodes.push(KdNode {
+            axis: 0,
+            left: NONE,
+            right: NONE,
+        });
+        if self.nodes.len() >= self.next_rebuild {
+            self.rebuild(space, states);
+            return;
+        }
+        if self.root == NONE {
+            self.root = index as u32;
+            return;
+        }
+        let q = &states[index * d..(index + 1) * d];
+        let mut p = self.root as usize;
+        loop {
+            let node = self.nodes[p];
+            let a = node.axis as usize;
+            let go_left = q[a] < states[p * d + a];
+            let child = if go_left { node.left } else { node.right };
+            if child == NONE {
+                self.nodes[index].axis = ((a + 1) % d) as u32;
+                if go_left {
+                    self.nodes[p].left = index as u32;
+                } else {
+                    self.nodes[p].right = index as u32;
+                }
+                return;
+            }
+            p = child as usize;
+        }
+    }
+
+    fn nearest<S: ConfigurationSpace + ?Sized>(
+        &mut self,
+        space: &S,
+        states: &[f64],
+        query: &[f64],
+    ) -> Option<(usize, f64)> {
+        if self.root == NONE {
+            return None;
+        }
+        let d = query.len();
+        let lower = space.lower_bounds();
+        let upper = space.upper_bounds();
+        let mut best = self.root as usize;
+        let mut best_d = f64::INFINITY;
+        let mut best_sq = f64::INFINITY;
+        self.stack.clear();
+        self.stack.push((self.root, 0.0));
+        while let Some((n, lb_sq)) = self.stack.pop() {
+            if lb_sq >= best_sq {
+                continue;
+            }
+            let i = n as usize;
+            let s = &states[i * d..(i + 1) * d];
+            let dist = space.distance(query, s);
+            if dist < best_d {
+                best_d = dist;
+                best_sq = dist * dist;
+                best = i;
+            }
+            let node = self.nodes[i];
+            let a = node.axis as usize;
+            let split = s[a];
+            let x = query[a];
+            let (near, far, far_lo, far_hi) = if x < split {
+                (node.left, node.right, split, upper[a])
+            } else {
+                (node.right, node.left, lower[a], split)
+            };
+            if far != NONE {
+                let g = space.axis_gap(a, x, far_lo, far_hi);
+                let far_lb = lb_sq.max(g * g);
+                if far_lb < best_sq {
+                    self.stack.push((far, far_lb));
+                }
+            }
+            if near != NONE {
+                self.stack.push((near, lb_sq));
+            }
+        }
+        Some((best, best_d))
+    }
+}
+
+/// A [`LinearScan`] that becomes a [`KdTree`] once it holds `threshold` states.
+#[derive(Debug, Clone)]
+pub struct AutoNearest {
+    threshold: usize,
+    linear: LinearScan,
+    kd: KdTree,
+    kd_active: bool,
+}
+
+impl AutoNearest {
+    /// Switches to the kd-tree at `threshold` states.
+    pub fn new(threshold: usize) -> Self {
+        Self {
+            threshold,
+            linear: LinearScan::new(),
+            kd: KdTree::new(),
+            kd_active: false,
+        }
+    }
+}
+
+impl Default for AutoNearest {
+    fn default() -> Self {
+        Self::new(DEFAULT_KD_THRESHOLD)
+    }
+}
+
+/// Tree size at which [`AutoNearest`] switches to the kd-tree by default.
+pub const DEFAULT_KD_THRESHOLD: usize = 192;
+
+impl NearestNeighbors for AutoNearest {
+    fn clear(&mut self) {
+        self.linear.clear();
+        self.kd.clear();
+        self.kd_active = false;
+    }
+
+    fn len(&self) -> usize {
+        self.linear.len()
+    }
+
+    fn insert<S: ConfigurationSpace + ?Sized>(&mut self, space: &S, states: &[f64], index: usize) {
+        self.linear.insert(space, states, index);
+        if self.kd_active {
+            self.kd.insert(space, states, index);
+        } else if self.linear.len() >= self.threshold {
+            self.kd.clear();
+            for i in 0..self.linear.len() {
+                self.kd.insert(space, states, i);
+            }
+            self.kd_active = true;
+        }
+    }
+
+    fn nearest<S: ConfigurationSpace + ?Sized>(
+        &mut self,
+        space: &S,
+        states: &[f64],
+        query: &[f64],
+    ) -> Option<(usize, f64)> {
+        if self.kd_active {
+            self.kd.nearest(space, states, query)
+        } else {
+            self.linear.nearest(space, states, query)
+        }
+    }
+}

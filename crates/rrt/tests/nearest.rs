@@ -1,0 +1,88 @@
+//! The kd-tree and the automatic switch find exactly what a linear scan finds.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use veer_rrt::{AutoNearest, ConfigurationSpace, JointSpace, KdTree, LinearScan, NearestNeighbors};
+
+fn compare(space: &JointSpace, n: usize, queries: usize, seed: u64, clustered: bool) {
+    let d = space.dimension();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut states = Vec::with_capacity(n * d);
+    let mut lin = LinearScan::new();
+    let mut kd = KdTree::new();
+    let mut auto = AutoNearest::new(50);
+    let mut q = vec![0.0; d];
+    for i in 0..n {
+        if clustered && i > 0 {
+            // like an RRT: a small step from a previous state
+            let j = rng.random_range(0..i);
+            let prev: Vec<f64> = states[j * d..(j + 1) * d].to_vec();
+            for k in 0..d {
+                q[k] = prev[k] + rng.random_range(-0.05..0.05);
+            }
+            space.enforce_bounds(&mut q);
+        } else {
+            space.sample_uniform(&mut rng, &mut q);
+        }
+        states.extend_from_slice(&q);
+        lin.insert(space, &states, i);
+        kd.insert(space, &states, i);
+        auto.insert(space, &states, i);
+        if i % 97 == 0 || i == n - 1 {
+            for _ in 0..queries {
+                space.sample_uniform(&mut rng, &mut q);
+                let (il, dl) = lin.nearest(space, &states, &q).unwrap();
+                let (ik, dk) = kd.nearest(space, &states, &q).unwrap();
+                let (ia, da) = auto.nearest(space, &states, &q).unwrap();
+                assert_eq!(dl, dk, "kd-tree distance differs at size {}", i + 1);
+                assert_eq!(dl, da);
+                assert_eq!(dl, space.distance(&q, &states[il * d..(il + 1) * d]));
+                assert_eq!(dk, space.distance(&q, &states[ik * d..(ik + 1) * d]));
+                assert_eq!(da, space.distance(&q, &states[ia * d..(ia + 1) * d]));
+            }
+        }
+    }
+    assert_eq!(kd.len(), n);
+    // rebuilding keeps the tree shallow
+    assert!(
+        kd.depth() <= 4 * (usize::BITS - n.leading_zeros()) as usize + 8,
+        "depth {}",
+        kd.depth()
+    );
+}
+
+#[test]
+fn kd_tree_matches_linear_scan_in_boxes() {
+    compare(&JointSpace::cube(2, -1.0, 1.0).unwrap(), 3000, 20, 1, false);
+    compare(&JointSpace::cube(7, -3.0, 3.0).unwrap(), 3000, 20, 2, false);
+    compare(&JointSpace::cube(7, -3.0, 3.0).unwrap(), 2000, 20, 3, true);
+}
+
+#[test]
+fn kd_tree_matches_linear_scan_with_wrapping_axes() {
+    let pi = std::f64::consts::PI;
+    let space = JointSpace::new(vec![-pi; 3], vec![pi; 3])
+        .unwrap()
+        .with_continuous(0)
+        .unwrap()
+        .with_continuous(2)
+        .unwrap();
+    compare(&space, 3000, 30, 4, false);
+    compare(&space, 2000, 30, 5, true);
+}
+
+#[test]
+fn empty_structures_have_no_nearest() {
+    let space = JointSpace::cube(2, 0.0, 1.0).unwrap();
+    assert!(
+        LinearScan::new()
+            .nearest(&space, &[], &[0.5, 0.5])
+            .is_none()
+    );
+    assert!(KdTree::new().nearest(&space, &[], &[0.5, 0.5]).is_none());
+    assert!(
+        AutoNearest::default()
+            .nearest(&space, &[], &[0.5, 0.5])
+            .is_none()
+    );
+}

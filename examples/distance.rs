@@ -1,0 +1,85 @@
+//! Robot-vs-sphere signed distances from stdin.
+//!
+//! Usage: `cargo run --release --example distance [URDF] < cases.txt`, where each input line is
+//! `q1 .. qN cx cy cz r` (rad, m). The built-in KUKA iiwa is used when no URDF is given.
+//! Prints one JSON line per input:
+//! `{"min_signed_distance": d, "closest_link": "...", "links": {"<link>": d, ...}, "collides": bool}`
+//! (`collides` is the paper's rule: minimum signed distance below 0.01 m). Blank lines and
+//! lines starting with `#` are skipped; a malformed line prints `{"error": "..."}`.
+
+use std::io::{BufRead, Write};
+
+use anyhow::Context;
+use veer::collision::{DEFAULT_MARGIN_M, RobotCollisionModel, Sphere};
+use veer::kinematics::Robot;
+use veer::kinematics::nalgebra::{Isometry3, Point3};
+
+fn main() -> anyhow::Result<()> {
+    let robot = match std::env::args().nth(1) {
+        Some(path) => Robot::from_urdf_file(&path).with_context(|| format!("loading {path}"))?,
+        None => Robot::kuka_iiwa(),
+    };
+    let model = RobotCollisionModel::from_robot(&robot)?;
+    let dof = robot.dof();
+    let mut poses = vec![Isometry3::identity(); robot.num_links()];
+    let mut dists = vec![0.0; robot.num_links()];
+    let stdout = std::io::stdout();
+    let mut out = stdout.lock();
+    for line in std::io::stdin().lock().lines() {
+        let line = line?;
+        let t = line.trim();
+        if t.is_empty() || t.starts_with('#') {
+            continue;
+        }
+        let json = match query(&robot, &model, dof, t, &mut poses, &mut dists) {
+            Ok(v) => v,
+            Err(e) => serde_json::json!({ "error": e.to_string() }),
+        };
+        writeln!(out, "{json}")?;
+    }
+    Ok(())
+}
+
+fn query(
+    robot: &Robot,
+    model: &RobotCollisionModel,
+    dof: usize,
+    line: &str,
+    poses: &mut [Isometry3<f64>],
+    dists: &mut [f64],
+) -> anyhow::Result<serde_json::Value> {
+    let v: Vec<f64> = line
+        .split_whitespace()
+        .map(|s| {
+            s.parse::<f64>()
+                .with_context(|| format!("not a number: `{s}`"))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    anyhow::ensure!(
+        v.len() == dof + 4,
+        "expected {} numbers (q1..q{dof} cx cy cz r), got {}",
+        dof + 4,
+        v.len()
+    );
+    robot.fk(&v[..dof], poses)?;
+    let sphere = Sphere::new(Point3::new(v[dof], v[dof + 1], v[dof + 2]), v[dof + 3]);
+    model.link_distances(poses, &sphere, dists)?;
+    let mut links = serde_json::Map::new();
+    let mut best: Option<(usize, f64)> = None;
+    for (i, link) in model.links().iter().enumerate() {
+        if link.shapes().is_empty() {
+            continue;
+        }
+        links.insert(link.name().to_string(), serde_json::json!(dists[i]));
+        if best.is_none_or(|(_, b)| dists[i] < b) {
+            best = Some((i, dists[i]));
+        }
+    }
+    let (closest, min) = best.context("the robot has no collision geometry")?;
+    Ok(serde_json::json!({
+        "min_signed_distance": min,
+        "closest_link": model.links()[closest].name(),
+        "links": links,
+        "collides": min < DEFAULT_MARGIN_M,
+    }))
+}

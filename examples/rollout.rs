@@ -1,0 +1,160 @@
+//! Roll out a scripted (or stdin) policy in the paper's environment.
+//!
+//! ```text
+//! cargo run --release --example rollout -- [--scenario FILE] [--guidance MODE] [--seed S]
+//!     [--policy zero|random|straight|reference|stdin] [--episodes N] [--summary-only]
+//! ```
+//! Prints one JSON line per step (observation, action, a_hat, every reward term, distances,
+//! collision, success) and a summary line
+//! `{"episodes": N, "success_rate": x, "collision_rate": y, "timeout_rate": z, "mean_return": r}`.
+//! Episodes use seeds `S, S+1, ...`. With `--policy stdin`, each line of stdin is a JSON array of
+//! 7 actions.
+
+use std::io::{BufRead, Write};
+
+use anyhow::{Context, bail};
+use clap::{Parser, ValueEnum};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+use veer::env::{ArmEnv, ArmEnvConfig, GuidanceMode, Outcome, ScriptedPolicy};
+
+#[derive(Clone, Copy, ValueEnum)]
+enum PolicyArg {
+    Zero,
+    Random,
+    Straight,
+    Reference,
+    Stdin,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum GuidanceArg {
+    None,
+    Rrt,
+    SpaceTime,
+    Replan,
+    Residual,
+}
+
+/// Roll out a policy in the paper's obstacle-avoidance scene.
+#[derive(Parser)]
+struct Args {
+    /// Scenario file (TOML or JSON, fields of `ArmEnvConfig`); default the paper preset.
+    #[arg(long)]
+    scenario: Option<std::path::PathBuf>,
+    /// Guidance mode (overrides the scenario's).
+    #[arg(long, value_enum)]
+    guidance: Option<GuidanceArg>,
+    /// Seed of the first episode.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// The policy.
+    #[arg(long, value_enum, default_value = "reference")]
+    policy: PolicyArg,
+    /// Number of episodes (seeds S, S+1, ...).
+    #[arg(long, default_value_t = 1)]
+    episodes: u64,
+    /// Print only the summary line.
+    #[arg(long)]
+    summary_only: bool,
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    let mut config = match &args.scenario {
+        Some(p) => ArmEnvConfig::from_file(p)?,
+        None => ArmEnvConfig::paper(),
+    };
+    if let Some(g) = args.guidance {
+        config.guidance.mode = match g {
+            GuidanceArg::None => GuidanceMode::None,
+            GuidanceArg::Rrt => GuidanceMode::Rrt,
+            GuidanceArg::SpaceTime => GuidanceMode::SpaceTime,
+            GuidanceArg::Replan => GuidanceMode::Replan,
+            GuidanceArg::Residual => GuidanceMode::Residual,
+        };
+    }
+    if matches!(args.policy, PolicyArg::Reference) && config.guidance.mode == GuidanceMode::None {
+        config.guidance.mode = GuidanceMode::Rrt;
+    }
+    let mut env = ArmEnv::new(config)?;
+    let dof = env.robot().dof();
+    let mut rng = ChaCha8Rng::seed_from_u64(args.seed ^ 0x5eed);
+    let stdin = std::io::stdin();
+    let mut lines = stdin.lock().lines();
+    let stdout = std::io::stdout();
+    let mut out = stdout.lock();
+    let (mut successes, mut collisions, mut timeouts, mut total_return) = (0u64, 0u64, 0u64, 0.0);
+    let mut action = vec![0.0f32; dof];
+    for episode in 0..args.episodes {
+        let seed = args.seed + episode;
+        env.reset_episode(Some(seed))?;
+        loop {
+            match args.policy {
+                PolicyArg::Zero => ScriptedPolicy::Zero.act(&mut env, &mut rng, &mut action)?,
+                PolicyArg::Random => ScriptedPolicy::Random.act(&mut env, &mut rng, &mut action)?,
+                PolicyArg::Straight => {
+                    ScriptedPolicy::Straight.act(&mut env, &mut rng, &mut action)?
+                }
+                PolicyArg::Reference => {
+                    ScriptedPolicy::Reference.act(&mut env, &mut rng, &mut action)?
+                }
+                PolicyArg::Stdin => {
+                    let Some(line) = lines.next() else {
+                        bail!(
+                            "stdin ended during episode {episode} at step {}",
+                            env.step_index()
+                        );
+                    };
+                    let line = line?;
+                    action = serde_json::from_str(&line).with_context(|| {
+                        format!(
+                            "step {}: not a JSON array of numbers: {line:?}",
+                            env.step_index()
+                        )
+                    })?;
+                }
+            }
+            let (reward, terminated, truncated) = env.step_in_place(&action)?;
+            if !args.summary_only {
+                let i = env.info();
+                writeln!(
+                    out,
+                    "{}",
+                    json!({
+                        "episode": episode, "seed": seed, "step": i.step,
+                        "observation": env.observation(), "action": action, "a_hat": i.a_hat,
+                        "reward": reward, "terms": i.terms,
+                        "min_distance_m": i.min_distance_m, "obstacle_distances_m": i.obstacle_distances_m,
+                        "collision": i.collision, "success": i.success,
+                        "ee_m": i.ee_m, "reference_target_m": i.reference_target_m,
+                        "terminated": terminated, "truncated": truncated,
+                    })
+                )?;
+            }
+            if terminated || truncated {
+                break;
+            }
+        }
+        match env.outcome() {
+            Outcome::Success => successes += 1,
+            Outcome::Collision => collisions += 1,
+            _ => timeouts += 1,
+        }
+        total_return += env.summary().episode_return;
+    }
+    let n = args.episodes.max(1) as f64;
+    writeln!(
+        out,
+        "{}",
+        json!({
+            "episodes": args.episodes,
+            "success_rate": successes as f64 / n,
+            "collision_rate": collisions as f64 / n,
+            "timeout_rate": timeouts as f64 / n,
+            "mean_return": total_return / n,
+        })
+    )?;
+    Ok(())
+}
