@@ -568,13 +568,13 @@ impl ArmEnv {
             } else {
                 1.0
             };
-        for i in 0..dof {
+        for (i, &a) in action.iter().enumerate() {
             let noise: f64 = if c.action.noise_std > 0.0 {
                 c.action.noise_std * self.rng_noise.sample::<f64, _>(StandardNormal)
             } else {
                 0.0
             };
-            let a_hat = (action[i] as f64).clamp(-1.0, 1.0) * c.action.scale + noise;
+            let a_hat = (a as f64).clamp(-1.0, 1.0) * c.action.scale + noise;
             self.info.a_hat[i] = a_hat * unit + track.get(i).copied().unwrap_or(0.0);
             self.q[i] = (self.q[i] + self.info.a_hat[i] * dt).clamp(self.lower[i], self.upper[i]);
         }
@@ -588,7 +588,7 @@ impl ArmEnv {
             &self.spheres,
             &mut self.dists,
         );
-        if c.guidance.mode == GuidanceMode::Replan {
+        if self.config.guidance.mode == GuidanceMode::Replan {
             self.maybe_replan();
         }
         let c = &self.config;

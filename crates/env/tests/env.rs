@@ -130,6 +130,11 @@ fn reward_equations_by_hand() {
 fn step_terms_match_the_state() {
     let mut c = quiet();
     c.start_q_rad = vec![0.3, 0.5, -0.2, -1.0, 0.1, 0.4, 0.0];
+    // Obstacles well away, so that neither step ends the episode.
+    for (k, o) in c.obstacles.iter_mut().enumerate() {
+        o.start_m = [2.0, 2.0 + k as f64, 1.0];
+        o.end_m = [2.0, 2.5 + k as f64, 1.0];
+    }
     let mut env = ArmEnv::new(c.clone()).unwrap();
     env.reset(Some(5)).unwrap();
     let s = env.step(&[0.0; 7]).unwrap();

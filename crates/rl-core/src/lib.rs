@@ -51,6 +51,23 @@ pub use trainer::{
     LoopConfig, OffPolicyAgent, OffPolicyTrainer, TrainState, TrainerView, rng_stream, streams,
 };
 
+static NUM_THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// Sets the threads the networks' matrix products use (0: candle's default, which honours
+/// `RAYON_NUM_THREADS` and otherwise takes every core). Results are bit-identical for a given
+/// thread count; one thread per training is what parallel experiments want.
+pub fn set_num_threads(threads: usize) {
+    NUM_THREADS.store(threads, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// The threads the networks' matrix products use (see [`set_num_threads`]).
+pub fn num_threads() -> usize {
+    match NUM_THREADS.load(std::sync::atomic::Ordering::Relaxed) {
+        0 => candle_core::utils::get_num_threads(),
+        n => n,
+    }
+}
+
 /// Re-export of candle's core crate, so downstream crates use the same version.
 pub use candle_core as candle;
 /// Re-export of candle-nn.

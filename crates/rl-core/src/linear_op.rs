@@ -40,7 +40,7 @@ pub(crate) fn gemm_f32(
         (k - 1) * rhs_rs + (n - 1) * rhs_cs < rhs.len(),
         "gemm: rhs too small"
     );
-    let threads = candle_core::utils::get_num_threads();
+    let threads = crate::num_threads();
     let par = if threads > 1 {
         gemm::Parallelism::Rayon(threads)
     } else {
@@ -153,10 +153,10 @@ impl CustomOp3 for LinearOp {
         let mut g = with_slice(grad, |g| Ok(g.to_vec()))?;
         if self.relu {
             with_slice(res, |y| {
+                // Written as a select (not a conditional store) so that it vectorises: a
+                // branchy version of this loop took a quarter of the whole update.
                 for (g, &y) in g.iter_mut().zip(y) {
-                    if y <= 0.0 {
-                        *g = 0.0;
-                    }
+                    *g = if y > 0.0 { *g } else { 0.0 };
                 }
                 Ok(())
             })?;

@@ -45,6 +45,18 @@ impl Default for ToyReach {
     }
 }
 
+impl ToyReach {
+    /// A task of `max_steps` steps per episode, terminating within `terminate_radius` of 0
+    /// (0 disables termination).
+    pub fn new(max_steps: usize, terminate_radius: f32) -> Self {
+        Self {
+            max_steps,
+            terminate_radius,
+            ..Self::default()
+        }
+    }
+}
+
 impl Environment for ToyReach {
     type Error = ToyReachError;
 

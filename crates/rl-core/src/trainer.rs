@@ -99,10 +99,25 @@ pub struct TrainState {
     /// The actions applied so far in the current episode (environment units, flattened), replayed
     /// on resume to bring the environment back to its state.
     pub episode_actions: Vec<f32>,
-    /// Return so far in the current episode.
+    /// Return so far in the current episode (stored as its bit pattern: JSON text would not
+    /// always give back the same last bit, and a resumed run must be bit-identical).
+    #[serde(with = "f64_bits")]
     pub episode_return: f64,
     /// Steps so far in the current episode.
     pub episode_length: u64,
+}
+
+/// Serialises an `f64` as its IEEE-754 bit pattern (`u64`), exactly.
+mod f64_bits {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_u64(v.to_bits())
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        u64::deserialize(d).map(f64::from_bits)
+    }
 }
 
 impl TrainState {

@@ -60,7 +60,7 @@ fn tanh_log_prob_matches_numerical_reference() {
         .unwrap()
         .to_vec2::<f32>()
         .unwrap();
-    for row in 0..2 {
+    for (row, lp_row) in lp.iter().enumerate() {
         let mut reference = 0.0;
         for j in 0..2 {
             let i = row * 2 + j;
@@ -72,9 +72,9 @@ fn tanh_log_prob_matches_numerical_reference() {
             reference += gauss - deriv.ln();
         }
         assert!(
-            (lp[row][0] as f64 - reference).abs() < 1e-3 * (1.0 + reference.abs()),
+            (lp_row[0] as f64 - reference).abs() < 1e-3 * (1.0 + reference.abs()),
             "row {row}: {} vs {reference}",
-            lp[row][0]
+            lp_row[0]
         );
     }
 }
@@ -120,10 +120,7 @@ fn target_masks_terminated_and_bootstraps_truncated() {
 /// The trainer stores truncation as terminated = 0 with the real final observation.
 #[test]
 fn trainer_stores_truncation_as_not_terminated() {
-    let mut env = ToyReach {
-        max_steps: 10,
-        ..Default::default()
-    };
+    let mut env = ToyReach::new(10, 0.0);
     let mut cfg = small(1);
     cfg.learning_starts = 1000;
     let mut sac = Sac::new(
@@ -144,11 +141,7 @@ fn trainer_stores_truncation_as_not_terminated() {
         .unwrap();
     assert!(all.terminated.iter().all(|&t| t == 0.0));
     // With termination on, terminal transitions are stored with 1.
-    let mut env = ToyReach {
-        terminate_radius: 0.3,
-        max_steps: 50,
-        ..Default::default()
-    };
+    let mut env = ToyReach::new(50, 0.3);
     let mut cfg = small(2);
     cfg.learning_starts = 1000;
     let mut sac = Sac::new(

@@ -1,0 +1,100 @@
+//! SAC or DDPG behind one type.
+
+use std::path::Path;
+
+use rand_chacha::ChaCha8Rng;
+use veer_ddpg::Ddpg;
+use veer_env::ArmEnv;
+use veer_rl::candle::Device;
+use veer_rl::{Callback, Environment, Policy, TrainState};
+use veer_sac::Sac;
+
+use crate::Result;
+use crate::config::{Algo, RunConfig};
+
+/// A trainable agent: SAC or DDPG.
+#[derive(Debug)]
+pub enum Agent {
+    /// Soft Actor-Critic.
+    Sac(Box<Sac>),
+    /// DDPG.
+    Ddpg(Box<Ddpg>),
+}
+
+impl Agent {
+    /// A fresh agent for `config` on `env`'s spaces (CPU).
+    pub fn new(config: &RunConfig, env: &ArmEnv) -> Result<Self> {
+        let (obs, act) = (env.observation_space(), env.action_space());
+        Ok(match config.algo {
+            Algo::Sac => Agent::Sac(Box::new(Sac::new(
+                config.sac.clone(),
+                obs,
+                act,
+                &Device::Cpu,
+            )?)),
+            Algo::Ddpg => Agent::Ddpg(Box::new(Ddpg::new(
+                config.ddpg.clone(),
+                obs,
+                act,
+                &Device::Cpu,
+            )?)),
+        })
+    }
+
+    /// Loads an agent saved by [`Agent::save`] or a training checkpoint.
+    pub fn load(algo: Algo, dir: &Path) -> Result<Self> {
+        Ok(match algo {
+            Algo::Sac => Agent::Sac(Box::new(Sac::load(dir, &Device::Cpu)?)),
+            Algo::Ddpg => Agent::Ddpg(Box::new(Ddpg::load(dir, &Device::Cpu)?)),
+        })
+    }
+
+    /// Trains until `total_steps` steps since the start of training.
+    pub fn learn(
+        &mut self,
+        env: &mut ArmEnv,
+        total_steps: u64,
+        callbacks: &mut [&mut dyn Callback],
+    ) -> Result<u64> {
+        Ok(match self {
+            Agent::Sac(a) => a.learn(env, total_steps, callbacks)?,
+            Agent::Ddpg(a) => a.learn(env, total_steps, callbacks)?,
+        })
+    }
+
+    /// Saves the model and training state (no replay buffer) into `dir`.
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        match self {
+            Agent::Sac(a) => a.save(dir)?,
+            Agent::Ddpg(a) => a.save(dir)?,
+        }
+        Ok(())
+    }
+
+    /// The training loop's counters and streams.
+    pub fn state(&self) -> &TrainState {
+        match self {
+            Agent::Sac(a) => &a.trainer.state,
+            Agent::Ddpg(a) => &a.trainer.state,
+        }
+    }
+
+    /// The agent as a policy.
+    pub fn policy(&self) -> &dyn Policy {
+        match self {
+            Agent::Sac(a) => a.as_ref(),
+            Agent::Ddpg(a) => a.as_ref(),
+        }
+    }
+}
+
+impl Policy for Agent {
+    fn act(
+        &self,
+        obs: &[f32],
+        deterministic: bool,
+        rng: &mut ChaCha8Rng,
+    ) -> veer_rl::Result<Vec<f32>> {
+        self.policy().act(obs, deterministic, rng)
+    }
+}

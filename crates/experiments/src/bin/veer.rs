@@ -1,0 +1,284 @@
+//! `veer`: train, evaluate, compare and report the paper's experiment.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use veer_experiments::{
+    Algo, CompareOptions, PAPER_SCENARIOS, RunConfig, RunSummary, TrainOptions, compare,
+    evaluate_run, parse_guidance, write_report,
+};
+
+/// Dynamic obstacle avoidance for a KUKA iiwa: RRT guidance plus SAC or DDPG.
+#[derive(Parser, Debug)]
+#[command(name = "veer", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Train one agent in its own run folder (config, metrics, checkpoints, plots).
+    Train {
+        /// Learning algorithm (default: the config file's, else sac).
+        #[arg(long, value_enum)]
+        algo: Option<Algo>,
+        /// Guidance: none, rrt, spacetime, replan or residual (default: the config file's, else rrt).
+        #[arg(long)]
+        guidance: Option<String>,
+        /// A TOML run configuration (any subset of a run folder's config.toml).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Environment steps to train (default 100000).
+        #[arg(long)]
+        steps: Option<u64>,
+        /// Master seed (default 0).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Folder for run folders.
+        #[arg(long, default_value = "runs")]
+        out: PathBuf,
+        /// Continue the newest unfinished run of this scenario and seed under --out.
+        #[arg(long)]
+        resume: bool,
+        /// Threads for the networks (0: all cores; default 1).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+    /// Evaluate a run's model and print JSON (success, collision and time-out rates, mean return, mean path length).
+    Eval {
+        /// The run folder.
+        #[arg(long)]
+        run: PathBuf,
+        /// Episodes (default 100).
+        #[arg(long, default_value_t = 100)]
+        episodes: usize,
+        /// Seed of the first episode (default: the run's evaluation seed).
+        #[arg(long)]
+        seed: Option<u64>,
+    },
+    /// Train the paper's four scenarios (and extra guidance modes) over seeds, in parallel, then report.
+    Compare {
+        /// Environment steps per run (default 100000).
+        #[arg(long)]
+        steps: Option<u64>,
+        /// Seeds per scenario.
+        #[arg(long, default_value_t = 1)]
+        seeds: u64,
+        /// The first seed.
+        #[arg(long, default_value_t = 0)]
+        first_seed: u64,
+        /// Runs at a time, one thread each.
+        #[arg(long, default_value_t = 2)]
+        jobs: usize,
+        /// Output folder (default runs/compare__TIME; with --resume, the newest runs/compare__*).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue unfinished runs in --out; finished ones are kept.
+        #[arg(long)]
+        resume: bool,
+        /// Scenarios, comma-separated (default sac_rrt,sac,ddpg_rrt,ddpg), e.g. sac_residual.
+        #[arg(long, value_delimiter = ',')]
+        scenarios: Vec<String>,
+        /// Extra guidance modes, run with both SAC and DDPG, comma-separated.
+        #[arg(long, value_delimiter = ',')]
+        extra_guidance: Vec<String>,
+        /// A TOML base configuration for every run.
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Write plots and report.md from a run folder or a folder of runs (finished or interrupted).
+    Report {
+        /// The run folder, or a folder holding run folders.
+        dir: PathBuf,
+    },
+}
+
+fn parse_scenario(s: &str) -> Result<(Algo, veer_env::GuidanceMode)> {
+    let (algo, rest) = match s.split_once('_') {
+        Some((a, r)) => (a, r),
+        None => (s, "none"),
+    };
+    let algo = match algo {
+        "sac" => Algo::Sac,
+        "ddpg" => Algo::Ddpg,
+        _ => bail!("unknown scenario {s:?}: use sac_rrt, sac, ddpg_rrt, ddpg, sac_residual, ..."),
+    };
+    Ok((algo, parse_guidance(rest)?))
+}
+
+fn base_config(path: Option<&Path>) -> Result<RunConfig> {
+    Ok(match path {
+        Some(p) => RunConfig::from_file(p)?,
+        None => RunConfig::default(),
+    })
+}
+
+fn newest_compare(root: &Path) -> Option<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(root)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.is_dir()
+                && p.file_name()
+                    .is_some_and(|n| n.to_string_lossy().starts_with("compare__"))
+        })
+        .collect();
+    v.sort();
+    v.pop()
+}
+
+fn print_summary(s: &RunSummary) {
+    let e = &s.final_eval;
+    println!("run        {}", s.run_dir.display());
+    println!("scenario   {} (seed {})", s.scenario, s.seed);
+    println!(
+        "training   {} steps in {:.1} min ({:.0} steps/s)",
+        s.total_steps,
+        s.wall_s / 60.0,
+        s.steps_per_s
+    );
+    println!(
+        "evaluation {} episodes: success {:.0}%, collision {:.0}%, time-out {:.0}%, mean return {:.0}, EE path {:.2} m",
+        e.episodes,
+        100.0 * e.success_rate,
+        100.0 * e.collision_rate,
+        100.0 * e.timeout_rate,
+        e.mean_return,
+        e.mean_path_length_m
+    );
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Train {
+            algo,
+            guidance,
+            config,
+            steps,
+            seed,
+            out,
+            resume,
+            threads,
+        } => {
+            let mut c = base_config(config.as_deref())?;
+            if let Some(a) = algo {
+                c.algo = a;
+            }
+            if let Some(g) = guidance {
+                c.env.guidance.mode = parse_guidance(&g)?;
+            }
+            if let Some(n) = steps {
+                c.total_steps = n;
+            }
+            if let Some(s) = seed {
+                c.seed = s;
+            }
+            if let Some(t) = threads {
+                c.threads = t;
+            }
+            let s = veer_experiments::train(
+                c,
+                &TrainOptions {
+                    out,
+                    resume,
+                    ..TrainOptions::default()
+                },
+            )?;
+            print_summary(&s);
+            println!("report     {}", s.run_dir.join("report.md").display());
+        }
+        Command::Eval {
+            run,
+            episodes,
+            seed,
+        } => {
+            if episodes == 0 {
+                bail!("--episodes must be at least 1");
+            }
+            let stats = evaluate_run(&run, episodes, seed)
+                .with_context(|| format!("evaluating {}", run.display()))?;
+            println!("{}", serde_json::to_string_pretty(&stats)?);
+        }
+        Command::Compare {
+            steps,
+            seeds,
+            first_seed,
+            jobs,
+            out,
+            resume,
+            scenarios,
+            extra_guidance,
+            config,
+        } => {
+            let mut base = base_config(config.as_deref())?;
+            if let Some(n) = steps {
+                base.total_steps = n;
+            }
+            let mut list = if scenarios.is_empty() {
+                PAPER_SCENARIOS.to_vec()
+            } else {
+                scenarios
+                    .iter()
+                    .map(|s| parse_scenario(s))
+                    .collect::<Result<Vec<_>>>()?
+            };
+            for g in &extra_guidance {
+                let g = parse_guidance(g)?;
+                for a in [Algo::Sac, Algo::Ddpg] {
+                    if !list.contains(&(a, g)) {
+                        list.push((a, g));
+                    }
+                }
+            }
+            let out = match (out, resume) {
+                (Some(o), _) => o,
+                (None, true) => newest_compare(Path::new("runs"))
+                    .context("--resume without --out found no runs/compare__* folder")?,
+                (None, false) => {
+                    let t = std::time::SystemTime::now()
+                        .duration_since(std::time::UNIX_EPOCH)
+                        .map(|d| d.as_secs())
+                        .unwrap_or(0);
+                    PathBuf::from(format!("runs/compare__{t}"))
+                }
+            };
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            let (runs, report) = compare(&CompareOptions {
+                scenarios: list,
+                seeds,
+                first_seed,
+                jobs,
+                base,
+                out: out.clone(),
+                resume,
+                show_progress: true,
+            })?;
+            println!("{} runs in {}", runs.len(), out.display());
+            println!("| scenario | seeds | success | collision | time-out |");
+            for r in &report.table {
+                println!(
+                    "| {} | {} | {:.0}% ± {:.0}% | {:.0}% | {:.0}% |",
+                    r.scenario,
+                    r.seeds.len(),
+                    100.0 * r.success_mean,
+                    100.0 * r.success_std,
+                    100.0 * r.collision_mean,
+                    100.0 * r.timeout_mean
+                );
+            }
+            println!("report {}", report.report.display());
+        }
+        Command::Report { dir } => {
+            let r =
+                write_report(&dir, &dir).with_context(|| format!("reporting {}", dir.display()))?;
+            println!("{}", r.report.display());
+            for p in &r.plots {
+                println!("{}", p.display());
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,179 @@
+//! Deterministic evaluation on the arm environment: outcome rates, returns, path lengths, and
+//! the traces the plots draw (end-effector path, reference, obstacles, actions).
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use veer_env::{ArmEnv, Outcome};
+use veer_rl::Policy;
+
+use crate::Result;
+
+/// Bins of the per-joint action histograms over `[-1, 1]`.
+pub const ACTION_BINS: usize = 20;
+
+/// One evaluation episode, step by step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeTrace {
+    /// The seed the episode was reset with.
+    pub seed: u64,
+    /// How it ended.
+    pub outcome: Outcome,
+    /// Undiscounted return.
+    pub episode_return: f64,
+    /// End-effector position at reset and after every step, world frame, m.
+    pub ee_m: Vec<[f64; 3]>,
+    /// The guidance reference's end-effector path (empty without guidance), m.
+    pub reference_m: Vec<[f64; 3]>,
+    /// Each obstacle's centre at reset and after every step, m (`[obstacle][step]`).
+    pub obstacles_m: Vec<Vec<[f64; 3]>>,
+    /// Final target, m.
+    pub target_m: [f64; 3],
+}
+
+/// Summary of an evaluation: the `veer eval` JSON.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalStats {
+    /// Environment steps of training when evaluated.
+    pub step: u64,
+    /// Episodes.
+    pub episodes: usize,
+    /// Share of episodes that reached the target.
+    pub success_rate: f64,
+    /// Share that collided.
+    pub collision_rate: f64,
+    /// Share that ran out of time.
+    pub timeout_rate: f64,
+    /// Mean undiscounted return.
+    pub mean_return: f64,
+    /// Standard deviation of the returns.
+    pub std_return: f64,
+    /// Mean end-effector path length, m.
+    pub mean_path_length_m: f64,
+    /// Mean episode length, steps.
+    pub mean_length: f64,
+    /// Mean over episodes of the smallest arm-to-obstacle distance, m.
+    pub mean_min_distance_m: f64,
+}
+
+/// A full evaluation: the summary, per-joint action histograms and the first episodes' traces.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    /// Rates and means.
+    pub stats: EvalStats,
+    /// `action_histogram[joint][bin]`: counts of the policy's actions over [`ACTION_BINS`] equal
+    /// bins of `[-1, 1]`.
+    pub action_histogram: Vec<Vec<u64>>,
+    /// Traces of the first episodes.
+    pub traces: Vec<EpisodeTrace>,
+}
+
+fn arr(v: &veer_env::StepInfo) -> [f64; 3] {
+    v.ee_m
+}
+
+/// Runs one deterministic episode reset with `seed`; counts actions into `histogram`.
+pub fn rollout(
+    policy: &dyn Policy,
+    env: &mut ArmEnv,
+    seed: u64,
+    histogram: &mut [Vec<u64>],
+) -> Result<EpisodeTrace> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut obs = env.reset_episode(Some(seed))?.to_vec();
+    let ee0 = env.ee_m();
+    let mut trace = EpisodeTrace {
+        seed,
+        outcome: Outcome::Running,
+        episode_return: 0.0,
+        ee_m: vec![[ee0.x, ee0.y, ee0.z]],
+        reference_m: env
+            .reference()
+            .map(|r| r.ee_path_m().iter().map(|v| [v.x, v.y, v.z]).collect())
+            .unwrap_or_default(),
+        obstacles_m: env
+            .obstacle_positions_at(env.time_s())
+            .iter()
+            .map(|c| vec![[c.x, c.y, c.z]])
+            .collect(),
+        target_m: {
+            let t = env.target_m();
+            [t.x, t.y, t.z]
+        },
+    };
+    loop {
+        let a = policy.act(&obs, true, &mut rng)?;
+        for (h, &v) in histogram.iter_mut().zip(&a) {
+            let bin = (((v.clamp(-1.0, 1.0) + 1.0) / 2.0) * ACTION_BINS as f32) as usize;
+            h[bin.min(ACTION_BINS - 1)] += 1;
+        }
+        let (reward, terminated, truncated) = env.step_in_place(&a)?;
+        trace.episode_return += reward;
+        trace.ee_m.push(arr(env.info()));
+        for (o, c) in trace
+            .obstacles_m
+            .iter_mut()
+            .zip(env.obstacle_positions_at(env.time_s()))
+        {
+            o.push([c.x, c.y, c.z]);
+        }
+        if terminated || truncated {
+            break;
+        }
+        obs.copy_from_slice(env.observation());
+    }
+    trace.outcome = env.outcome();
+    Ok(trace)
+}
+
+/// Evaluates `policy` over `episodes` episodes (episode `i` reset with `seed + i`), keeping the
+/// traces of the first `keep_traces`.
+pub fn evaluate(
+    policy: &dyn Policy,
+    env: &mut ArmEnv,
+    episodes: usize,
+    seed: u64,
+    keep_traces: usize,
+    step: u64,
+) -> Result<Evaluation> {
+    let dof = veer_rl::Environment::action_space(env).dim();
+    let mut histogram = vec![vec![0u64; ACTION_BINS]; dof];
+    let mut traces = Vec::new();
+    let (mut success, mut collision) = (0usize, 0usize);
+    let mut returns = Vec::with_capacity(episodes);
+    let (mut path, mut length, mut min_d) = (0.0, 0.0, 0.0);
+    for i in 0..episodes {
+        let t = rollout(policy, env, seed + i as u64, &mut histogram)?;
+        let s = env.summary();
+        match t.outcome {
+            Outcome::Success => success += 1,
+            Outcome::Collision => collision += 1,
+            _ => {}
+        }
+        returns.push(t.episode_return);
+        path += s.ee_path_length_m;
+        length += s.steps as f64;
+        min_d += s.min_distance_m;
+        if i < keep_traces {
+            traces.push(t);
+        }
+    }
+    let n = episodes.max(1) as f64;
+    let (mean_return, std_return) = veer_rl::mean_std(&returns);
+    Ok(Evaluation {
+        stats: EvalStats {
+            step,
+            episodes,
+            success_rate: success as f64 / n,
+            collision_rate: collision as f64 / n,
+            timeout_rate: (episodes - success - collision) as f64 / n,
+            mean_return,
+            std_return,
+            mean_path_length_m: path / n,
+            mean_length: length / n,
+            mean_min_distance_m: min_d / n,
+        },
+        action_histogram: histogram,
+        traces,
+    })
+}

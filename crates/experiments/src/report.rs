@@ -1,0 +1,498 @@
+//! Reads run folders (finished or interrupted) and writes the plots and `report.md`.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use veer_rl::checkpoint::{read_json, write_atomic};
+use veer_rl::metrics::names;
+
+use crate::config::{Algo, RunConfig};
+use crate::evaluation::{EvalStats, Evaluation};
+use crate::logs::{read_evals, read_metrics};
+use crate::plots::{self, ActionHist, Band, OutcomePie};
+use crate::train::{CONFIG_TOML, EVAL_FINAL_JSON, RunSummary, read_summary};
+use crate::{Error, Result};
+
+/// Everything logged by one run folder.
+#[derive(Debug, Clone)]
+pub struct RunRecord {
+    /// The folder.
+    pub dir: PathBuf,
+    /// Its configuration.
+    pub config: RunConfig,
+    /// `(step, return, success)` of every training episode.
+    pub episodes: Vec<(u64, f64, f64)>,
+    /// Evaluations during training.
+    pub evals: Vec<EvalStats>,
+    /// The final evaluation, once finished.
+    pub final_eval: Option<Evaluation>,
+    /// The summary, once finished.
+    pub summary: Option<RunSummary>,
+}
+
+impl RunRecord {
+    /// Reads a run folder.
+    pub fn load(dir: &Path) -> Result<Self> {
+        let config = RunConfig::from_file(dir.join(CONFIG_TOML))?;
+        let metrics = read_metrics(dir).unwrap_or_default();
+        let mut by_step: BTreeMap<u64, (Option<f64>, Option<f64>)> = BTreeMap::new();
+        for (s, n, v) in metrics {
+            if n == names::EPISODIC_RETURN {
+                by_step.entry(s).or_default().0 = Some(v);
+            } else if n == "episode/success" {
+                by_step.entry(s).or_default().1 = Some(v);
+            }
+        }
+        let episodes = by_step
+            .into_iter()
+            .filter_map(|(s, (r, k))| Some((s, r?, k.unwrap_or(0.0))))
+            .collect();
+        let final_path = dir.join(EVAL_FINAL_JSON);
+        let final_eval = if final_path.is_file() {
+            Some(read_json(&final_path)?)
+        } else {
+            None
+        };
+        Ok(RunRecord {
+            dir: dir.to_path_buf(),
+            evals: read_evals(dir)?,
+            summary: read_summary(dir).ok(),
+            final_eval,
+            episodes,
+            config,
+        })
+    }
+
+    /// The result to report: the final evaluation, or the last one during training.
+    pub fn result(&self) -> Option<&EvalStats> {
+        self.final_eval
+            .as_ref()
+            .map(|e| &e.stats)
+            .or_else(|| self.evals.last())
+    }
+}
+
+/// Loads `dir` as a run folder, or every run folder directly under it.
+pub fn load_runs(dir: &Path) -> Result<Vec<RunRecord>> {
+    if dir.join(CONFIG_TOML).is_file() {
+        return Ok(vec![RunRecord::load(dir)?]);
+    }
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| Error::io(dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join(CONFIG_TOML).is_file())
+        .collect();
+    dirs.sort();
+    if dirs.is_empty() {
+        return Err(Error::NoRuns(dir.to_path_buf()));
+    }
+    dirs.iter().map(|d| RunRecord::load(d)).collect()
+}
+
+/// One row of the results table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScenarioRow {
+    /// Scenario name.
+    pub scenario: String,
+    /// Seeds, in order.
+    pub seeds: Vec<u64>,
+    /// Runs that finished.
+    pub finished: usize,
+    /// Fewest steps any run reached (the table's step count).
+    pub steps: u64,
+    /// Success rate, mean over seeds.
+    pub success_mean: f64,
+    /// Success rate, standard deviation over seeds.
+    pub success_std: f64,
+    /// Collision rate, mean over seeds.
+    pub collision_mean: f64,
+    /// Time-out rate, mean over seeds.
+    pub timeout_mean: f64,
+    /// Mean evaluation return, mean over seeds.
+    pub mean_return: f64,
+    /// Mean end-effector path length, m.
+    pub mean_path_length_m: f64,
+    /// Training steps per second, mean over finished runs.
+    pub steps_per_s: Option<f64>,
+    /// Training wall time, mean over finished runs, s.
+    pub wall_s: Option<f64>,
+}
+
+/// The paper's success rate after 100k steps (Fig. 5), where it reports one.
+pub fn paper_success(scenario: &str) -> &'static str {
+    match scenario {
+        "sac_rrt" => "about 35%",
+        "sac" | "ddpg_rrt" | "ddpg" => "0–5%",
+        _ => "—",
+    }
+}
+
+fn scenario_order(s: &str) -> (usize, String) {
+    let i = ["sac_rrt", "sac", "ddpg_rrt", "ddpg"]
+        .iter()
+        .position(|k| *k == s)
+        .unwrap_or(4);
+    (i, s.to_string())
+}
+
+/// Groups runs by scenario in the paper's order, then the extra modes by name.
+pub fn by_scenario(runs: &[RunRecord]) -> Vec<(String, Vec<&RunRecord>)> {
+    let mut m: BTreeMap<(usize, String), Vec<&RunRecord>> = BTreeMap::new();
+    for r in runs {
+        m.entry(scenario_order(&r.config.scenario()))
+            .or_default()
+            .push(r);
+    }
+    m.into_iter().map(|((_, s), v)| (s, v)).collect()
+}
+
+/// The results table.
+pub fn table(runs: &[RunRecord]) -> Vec<ScenarioRow> {
+    by_scenario(runs)
+        .into_iter()
+        .filter_map(|(scenario, rs)| {
+            let res: Vec<&EvalStats> = rs.iter().filter_map(|r| r.result()).collect();
+            if res.is_empty() {
+                return None;
+            }
+            let f = |g: fn(&EvalStats) -> f64| {
+                veer_rl::mean_std(&res.iter().map(|e| g(e)).collect::<Vec<_>>())
+            };
+            let sums: Vec<&RunSummary> = rs.iter().filter_map(|r| r.summary.as_ref()).collect();
+            let mean =
+                |v: Vec<f64>| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+            Some(ScenarioRow {
+                scenario,
+                seeds: rs.iter().map(|r| r.config.seed).collect(),
+                finished: sums.len(),
+                steps: res.iter().map(|e| e.step).min().unwrap_or(0),
+                success_mean: f(|e| e.success_rate).0,
+                success_std: f(|e| e.success_rate).1,
+                collision_mean: f(|e| e.collision_rate).0,
+                timeout_mean: f(|e| e.timeout_rate).0,
+                mean_return: f(|e| e.mean_return).0,
+                mean_path_length_m: f(|e| e.mean_path_length_m).0,
+                steps_per_s: mean(sums.iter().map(|s| s.steps_per_s).collect()),
+                wall_s: mean(sums.iter().map(|s| s.wall_s).collect()),
+            })
+        })
+        .collect()
+}
+
+/// Mean and range over seeds of per-seed curves sampled at (possibly different) x values.
+fn band(label: &str, curves: &[Vec<(f64, f64)>]) -> Band {
+    let mut at: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
+    for c in curves {
+        for &(x, y) in c {
+            at.entry(x as u64).or_default().push(y);
+        }
+    }
+    let mut b = Band {
+        label: label.to_string(),
+        ..Band::default()
+    };
+    for (x, ys) in at {
+        b.x.push(x as f64);
+        b.mean.push(ys.iter().sum::<f64>() / ys.len() as f64);
+        b.lo.push(ys.iter().copied().fold(f64::INFINITY, f64::min));
+        b.hi.push(ys.iter().copied().fold(f64::NEG_INFINITY, f64::max));
+    }
+    b
+}
+
+/// Per-bin mean of `(step, value)` points; x is the bin's end.
+fn binned(points: impl Iterator<Item = (u64, f64)>, width: u64) -> Vec<(f64, f64)> {
+    let mut bins: BTreeMap<u64, (f64, usize)> = BTreeMap::new();
+    for (s, v) in points {
+        let e = bins.entry(s.saturating_sub(1) / width).or_default();
+        e.0 += v;
+        e.1 += 1;
+    }
+    bins.into_iter()
+        .map(|(b, (sum, n))| (((b + 1) * width) as f64, sum / n as f64))
+        .collect()
+}
+
+/// The runs whose traces and actions stand for SAC and DDPG: `{algo}_rrt` if present, else the
+/// first scenario of that algorithm; the lowest seed.
+fn representatives(runs: &[RunRecord]) -> Vec<(String, Vec<&RunRecord>)> {
+    let groups = by_scenario(runs);
+    let mut out = Vec::new();
+    for algo in [Algo::Sac, Algo::Ddpg] {
+        let preferred = format!("{}_rrt", algo.name());
+        let pick = groups
+            .iter()
+            .find(|(s, _)| *s == preferred)
+            .or_else(|| groups.iter().find(|(_, rs)| rs[0].config.algo == algo));
+        if let Some((s, rs)) = pick {
+            let done: Vec<&RunRecord> = rs
+                .iter()
+                .copied()
+                .filter(|r| r.final_eval.is_some())
+                .collect();
+            if !done.is_empty() {
+                out.push((s.clone(), done));
+            }
+        }
+    }
+    out
+}
+
+/// What [`write_report`] wrote.
+#[derive(Debug, Clone)]
+pub struct ReportFiles {
+    /// `report.md`.
+    pub report: PathBuf,
+    /// The images.
+    pub plots: Vec<PathBuf>,
+    /// The results table.
+    pub table: Vec<ScenarioRow>,
+}
+
+fn pct(x: f64) -> String {
+    format!("{:.0}%", 100.0 * x)
+}
+
+/// Writes `out/plots/*.{png,svg}`, `out/results.json` and `out/report.md` from the run
+/// folder(s) at `dir`.
+pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles> {
+    let runs = load_runs(dir)?;
+    let plot_dir = out.join("plots");
+    let groups = by_scenario(&runs);
+    let max_step = runs
+        .iter()
+        .flat_map(|r| r.episodes.last().map(|e| e.0))
+        .max()
+        .unwrap_or(1);
+    let width = (max_step / 40).max(1);
+    let mut files = Vec::new();
+
+    let rewards: Vec<Band> = groups
+        .iter()
+        .map(|(s, rs)| {
+            let curves: Vec<_> = rs
+                .iter()
+                .map(|r| binned(r.episodes.iter().map(|e| (e.0, e.1)), width))
+                .collect();
+            band(s, &curves)
+        })
+        .collect();
+    files.extend(plots::curves(
+        &plot_dir.join("rewards"),
+        "Training episode return (mean, band: range over seeds)",
+        "episode return",
+        &rewards,
+        None,
+    )?);
+
+    let success: Vec<Band> = groups
+        .iter()
+        .map(|(s, rs)| {
+            let curves: Vec<_> = rs
+                .iter()
+                .map(|r| {
+                    let mut c: Vec<(f64, f64)> = r
+                        .evals
+                        .iter()
+                        .map(|e| (e.step as f64, 100.0 * e.success_rate))
+                        .collect();
+                    if let Some(f) = &r.final_eval {
+                        if c.last().is_none_or(|l| l.0 < f.stats.step as f64) {
+                            c.push((f.stats.step as f64, 100.0 * f.stats.success_rate));
+                        }
+                    }
+                    c
+                })
+                .collect();
+            band(s, &curves)
+        })
+        .collect();
+    files.extend(plots::curves(
+        &plot_dir.join("success"),
+        "Evaluation success rate (deterministic policy; band: range over seeds)",
+        "success rate (%)",
+        &success,
+        Some((-2.0, 102.0)),
+    )?);
+
+    let pies: Vec<OutcomePie> = groups
+        .iter()
+        .filter_map(|(s, rs)| {
+            let res: Vec<&EvalStats> = rs.iter().filter_map(|r| r.result()).collect();
+            let n: usize = res.iter().map(|e| e.episodes).sum();
+            if n == 0 {
+                return None;
+            }
+            let w = |g: fn(&EvalStats) -> f64| {
+                res.iter().map(|e| g(e) * e.episodes as f64).sum::<f64>() / n as f64
+            };
+            Some(OutcomePie {
+                label: s.clone(),
+                shares: [
+                    w(|e| e.success_rate),
+                    w(|e| e.collision_rate),
+                    w(|e| e.timeout_rate),
+                ],
+                episodes: n,
+            })
+        })
+        .collect();
+    if !pies.is_empty() {
+        files.extend(plots::outcome_pies(&plot_dir.join("outcomes"), &pies)?);
+    }
+
+    let reps = representatives(&runs);
+    let hists: Vec<ActionHist> = reps
+        .iter()
+        .map(|(s, rs)| {
+            let mut counts: Vec<Vec<u64>> = Vec::new();
+            for r in rs {
+                let h = &r.final_eval.as_ref().expect("filtered").action_histogram;
+                counts.resize(h.len(), vec![0; crate::evaluation::ACTION_BINS]);
+                for (c, hj) in counts.iter_mut().zip(h) {
+                    for (a, b) in c.iter_mut().zip(hj) {
+                        *a += b;
+                    }
+                }
+            }
+            ActionHist {
+                label: s.clone(),
+                counts,
+            }
+        })
+        .collect();
+    if !hists.is_empty() {
+        files.extend(plots::action_histograms(&plot_dir.join("actions"), &hists)?);
+    }
+    let traces: Vec<(String, crate::evaluation::EpisodeTrace)> = reps
+        .iter()
+        .filter_map(|(s, rs)| {
+            let t = rs[0].final_eval.as_ref()?.traces.first()?.clone();
+            Some((format!("{s} seed {}", rs[0].config.seed), t))
+        })
+        .collect();
+    if let Some((_, t)) = traces.first() {
+        files.extend(plots::trajectories(
+            &plot_dir.join("trajectories"),
+            &format!(
+                "End-effector paths, evaluation episode with seed {}",
+                t.seed
+            ),
+            &traces,
+        )?);
+    }
+
+    let rows = table(&runs);
+    let json = serde_json::to_vec_pretty(&rows).map_err(|e| Error::Config(e.to_string()))?;
+    write_atomic(&out.join("results.json"), |w| w.write_all(&json))?;
+    let md = markdown(dir, &runs, &rows, &files, out);
+    let report = out.join("report.md");
+    write_atomic(&report, |w| w.write_all(md.as_bytes()))?;
+    Ok(ReportFiles {
+        report,
+        plots: files,
+        table: rows,
+    })
+}
+
+fn markdown(
+    dir: &Path,
+    runs: &[RunRecord],
+    rows: &[ScenarioRow],
+    files: &[PathBuf],
+    out: &Path,
+) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# veer report\n");
+    let _ = writeln!(
+        s,
+        "{} run(s) from `{}`. Success rate: share of deterministic evaluation episodes (random \
+         obstacle phases, the environment's noise on) that reach the target; mean ± std over seeds.\n",
+        runs.len(),
+        dir.display()
+    );
+    let _ = writeln!(s, "## Results\n");
+    let _ = writeln!(
+        s,
+        "| scenario | seeds | steps | success | collision | time-out | mean return | EE path (m) | steps/s | wall (min) | paper |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
+    for r in rows {
+        let unfinished = if r.finished < r.seeds.len() {
+            format!(" ({} unfinished)", r.seeds.len() - r.finished)
+        } else {
+            String::new()
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {}{} | {} | {} ± {} | {} | {} | {:.0} | {:.2} | {} | {} | {} |",
+            r.scenario,
+            r.seeds.len(),
+            unfinished,
+            r.steps,
+            pct(r.success_mean),
+            pct(r.success_std),
+            pct(r.collision_mean),
+            pct(r.timeout_mean),
+            r.mean_return,
+            r.mean_path_length_m,
+            r.steps_per_s.map_or("—".into(), |v| format!("{v:.0}")),
+            r.wall_s.map_or("—".into(), |v| format!("{:.1}", v / 60.0)),
+            paper_success(&r.scenario)
+        );
+    }
+    let _ = writeln!(s, "\n## Runs\n");
+    let _ = writeln!(
+        s,
+        "| run | seed | steps | success | collision | time-out | mean return |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+    for r in runs {
+        let name = r
+            .dir
+            .file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_default();
+        match r.result() {
+            Some(e) => {
+                let _ = writeln!(
+                    s,
+                    "| {name} | {} | {}{} | {} | {} | {} | {:.0} |",
+                    r.config.seed,
+                    e.step,
+                    if r.summary.is_some() {
+                        ""
+                    } else {
+                        " (in progress)"
+                    },
+                    pct(e.success_rate),
+                    pct(e.collision_rate),
+                    pct(e.timeout_rate),
+                    e.mean_return
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    s,
+                    "| {name} | {} | not evaluated yet | | | | |",
+                    r.config.seed
+                );
+            }
+        }
+    }
+    let _ = writeln!(s, "\n## Plots\n");
+    for f in files
+        .iter()
+        .filter(|f| f.extension().is_some_and(|e| e == "png"))
+    {
+        let rel = f.strip_prefix(out).unwrap_or(f);
+        let stem = f
+            .file_stem()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_default();
+        let _ = writeln!(s, "![{stem}]({})\n", rel.display());
+    }
+    s
+}

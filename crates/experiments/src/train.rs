@@ -1,0 +1,285 @@
+//! One training run in its own folder: config, logs, checkpoints, final model, evaluation,
+//! summary and plots; resumable.
+
+use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use serde::{Deserialize, Serialize};
+use veer_env::ArmEnv;
+use veer_rl::checkpoint::{read_json, write_atomic, write_json};
+
+use crate::agent::Agent;
+use crate::config::{Algo, RunConfig, guidance_name};
+use crate::evaluation::{EvalStats, Evaluation, evaluate};
+use crate::logs::{CHECKPOINTS, LoggerSchedule, RunLogger, truncate_logs};
+use crate::{Error, Result};
+
+/// The resolved configuration of a run.
+pub const CONFIG_TOML: &str = "config.toml";
+/// The final evaluation with traces and action histograms.
+pub const EVAL_FINAL_JSON: &str = "eval_final.json";
+/// The run's summary; present once the run has finished.
+pub const SUMMARY_JSON: &str = "summary.json";
+/// The final model.
+pub const MODEL: &str = "model";
+/// Traces kept by the final evaluation.
+pub const FINAL_TRACES: usize = 5;
+
+/// How a finished run did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSummary {
+    /// Scenario name (`sac_rrt`, ...).
+    pub scenario: String,
+    /// Algorithm.
+    pub algo: Algo,
+    /// Guidance mode's name.
+    pub guidance: String,
+    /// Seed.
+    pub seed: u64,
+    /// Steps trained.
+    pub total_steps: u64,
+    /// Training wall time over all sessions (evaluations included), s.
+    pub wall_s: f64,
+    /// Training steps per second of wall time.
+    pub steps_per_s: f64,
+    /// The final evaluation.
+    pub final_eval: EvalStats,
+    /// The run folder.
+    pub run_dir: PathBuf,
+}
+
+/// Where runs go and how they report.
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    /// The folder that holds run folders.
+    pub out: PathBuf,
+    /// Continue the newest unfinished run of the same scenario and seed under `out`, if any.
+    pub resume: bool,
+    /// Draw the progress bar here (parallel runs); `None` draws its own on stderr.
+    pub progress: Option<MultiProgress>,
+    /// Show progress at all.
+    pub show_progress: bool,
+    /// Write the run's plots at the end.
+    pub plots: bool,
+}
+
+impl Default for TrainOptions {
+    fn default() -> Self {
+        TrainOptions {
+            out: PathBuf::from("runs"),
+            resume: false,
+            progress: None,
+            show_progress: true,
+            plots: true,
+        }
+    }
+}
+
+/// UTC `YYYYMMDDTHHMMSS` of now.
+fn timestamp() -> String {
+    let secs = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0);
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Howard Hinnant's civil-from-days.
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}{m:02}{d:02}T{:02}{:02}{:02}",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60
+    )
+}
+
+/// The run folder name's prefix: `{scenario}__{algo}__{guidance}__{seed}__`.
+pub fn run_prefix(config: &RunConfig) -> String {
+    format!(
+        "{}__{}__{}__{}__",
+        config.scenario(),
+        config.algo.name(),
+        guidance_name(config.guidance()),
+        config.seed
+    )
+}
+
+/// The newest run folder under `out` for this scenario and seed.
+pub fn find_run(out: &Path, config: &RunConfig) -> Option<PathBuf> {
+    let prefix = run_prefix(config);
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(out)
+        .ok()?
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .map(|e| e.path())
+        .filter(|p| p.join(CONFIG_TOML).is_file())
+        .collect();
+    dirs.sort();
+    dirs.pop()
+}
+
+/// The newest complete checkpoint of a run (`latest`, or `latest.old` if a crash hit the
+/// moment of replacing it).
+pub fn latest_checkpoint(run_dir: &Path) -> Option<PathBuf> {
+    let c = run_dir.join(CHECKPOINTS);
+    ["latest", "latest.old"]
+        .into_iter()
+        .map(|n| c.join(n))
+        .find(|p| p.join("trainer.json").is_file())
+}
+
+/// Reads a finished run's summary.
+pub fn read_summary(run_dir: &Path) -> Result<RunSummary> {
+    Ok(read_json(&run_dir.join(SUMMARY_JSON))?)
+}
+
+fn progress_bar(opts: &TrainOptions, total: u64, label: &str) -> ProgressBar {
+    let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::hidden());
+    if opts.show_progress {
+        bar.set_draw_target(ProgressDrawTarget::stderr());
+    }
+    let bar = match &opts.progress {
+        Some(m) if opts.show_progress => m.add(bar),
+        _ => bar,
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{prefix:>22} [{elapsed_precise}] {wide_bar} {pos}/{len} ({per_sec}, eta {eta}) {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_prefix(label.to_string());
+    bar
+}
+
+/// Trains one run under `opts.out` (or resumes it), then evaluates it, writes its summary and
+/// plots, and returns the summary. A finished run found by `resume` is returned as it is.
+pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
+    let requested = config.resolved()?;
+    let existing = if opts.resume {
+        find_run(&opts.out, &requested)
+    } else {
+        None
+    };
+    let (dir, config) = match existing {
+        Some(dir) => {
+            if dir.join(SUMMARY_JSON).is_file() {
+                return read_summary(&dir);
+            }
+            let config = RunConfig::from_file(dir.join(CONFIG_TOML))?.resolved()?;
+            (dir, config)
+        }
+        None => {
+            let base = opts
+                .out
+                .join(format!("{}{}", run_prefix(&requested), timestamp()));
+            let mut dir = base.clone();
+            let mut k = 2;
+            while dir.exists() {
+                dir = PathBuf::from(format!("{}-{k}", base.display()));
+                k += 1;
+            }
+            std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+            let text = requested.to_toml()?;
+            write_atomic(&dir.join(CONFIG_TOML), |w| w.write_all(text.as_bytes()))?;
+            (dir, requested)
+        }
+    };
+    veer_rl::set_num_threads(config.threads);
+    let mut env = ArmEnv::new(config.env.clone())?;
+    let eval_env = ArmEnv::new(config.env.clone())?;
+    let mut agent = match latest_checkpoint(&dir) {
+        Some(ckpt) => Agent::load(config.algo, &ckpt)?,
+        None => Agent::new(&config, &env)?,
+    };
+    let start = agent.state().num_timesteps;
+    truncate_logs(&dir, start)?;
+    let bar = progress_bar(
+        opts,
+        config.total_steps,
+        &format!("{} seed {}", config.scenario(), config.seed),
+    );
+    bar.set_position(start);
+    let mut logger = RunLogger::open(
+        &dir,
+        eval_env,
+        LoggerSchedule {
+            eval_every_steps: config.eval_every_steps,
+            eval_episodes: config.eval_episodes,
+            eval_seed: config.eval_seed,
+            checkpoint_every_steps: config.checkpoint_every_steps,
+            total_steps: config.total_steps,
+        },
+        bar.clone(),
+        start,
+    )?;
+    agent.learn(&mut env, config.total_steps, &mut [&mut logger])?;
+    let wall_s = logger.wall_s();
+    bar.set_message("final evaluation");
+    agent.save(&dir.join(MODEL))?;
+    let mut eval_env = ArmEnv::new(config.env.clone())?;
+    let ev: Evaluation = evaluate(
+        agent.policy(),
+        &mut eval_env,
+        config.final_eval_episodes,
+        config.eval_seed,
+        FINAL_TRACES,
+        config.total_steps,
+    )?;
+    write_json(&dir.join(EVAL_FINAL_JSON), &ev)?;
+    let summary = RunSummary {
+        scenario: config.scenario(),
+        algo: config.algo,
+        guidance: guidance_name(config.guidance()).to_string(),
+        seed: config.seed,
+        total_steps: config.total_steps,
+        wall_s,
+        steps_per_s: config.total_steps as f64 / wall_s.max(1e-9),
+        final_eval: ev.stats,
+        run_dir: dir.clone(),
+    };
+    write_json(&dir.join(SUMMARY_JSON), &summary)?;
+    if opts.plots {
+        crate::report::write_report(&dir, &dir)?;
+    }
+    bar.finish_with_message(format!(
+        "success {:.0}%",
+        100.0 * summary.final_eval.success_rate
+    ));
+    Ok(summary)
+}
+
+/// Evaluates a run folder's model (the final one, or the latest checkpoint of an unfinished
+/// run) over `episodes` episodes from `seed` (default: the run's evaluation seed).
+pub fn evaluate_run(run_dir: &Path, episodes: usize, seed: Option<u64>) -> Result<EvalStats> {
+    let config = RunConfig::from_file(run_dir.join(CONFIG_TOML))?.resolved()?;
+    let model = if run_dir.join(MODEL).join("trainer.json").is_file() {
+        run_dir.join(MODEL)
+    } else {
+        latest_checkpoint(run_dir).ok_or_else(|| Error::Malformed {
+            path: run_dir.to_path_buf(),
+            reason: "no model and no checkpoint in this run folder".into(),
+        })?
+    };
+    veer_rl::set_num_threads(config.threads);
+    let agent = Agent::load(config.algo, &model)?;
+    let mut env = ArmEnv::new(config.env.clone())?;
+    let step = agent.state().num_timesteps;
+    Ok(evaluate(
+        agent.policy(),
+        &mut env,
+        episodes,
+        seed.unwrap_or(config.eval_seed),
+        0,
+        step,
+    )?
+    .stats)
+}

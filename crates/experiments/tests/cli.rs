@@ -1,0 +1,210 @@
+//! The `veer` command end to end on short runs: interrupt-and-resume is bit-identical, reports
+//! are written, bad input gives clear errors.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const VEER: &str = env!("CARGO_BIN_EXE_veer");
+
+/// A short run: small networks, 60-step episodes, frequent checkpoints.
+const CONFIG: &str = r#"
+total_steps = 1500
+eval_every_steps = 500
+eval_episodes = 2
+final_eval_episodes = 3
+checkpoint_every_steps = 250
+
+[env]
+max_steps = 60
+
+[sac]
+net_arch = [32, 32]
+batch_size = 32
+learning_starts = 200
+"#;
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("veer-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn write_config(dir: &Path) -> PathBuf {
+    let p = dir.join("run.toml");
+    std::fs::write(&p, CONFIG).unwrap();
+    p
+}
+
+fn train_cmd(config: &Path, out: &Path) -> Command {
+    let mut c = Command::new(VEER);
+    c.args([
+        "train",
+        "--algo",
+        "sac",
+        "--guidance",
+        "rrt",
+        "--seed",
+        "3",
+        "--config",
+    ])
+    .arg(config)
+    .arg("--out")
+    .arg(out)
+    .stdout(Stdio::null())
+    .stderr(Stdio::null());
+    c
+}
+
+fn only_run(out: &Path) -> PathBuf {
+    let runs: Vec<PathBuf> = std::fs::read_dir(out)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_dir())
+        .collect();
+    assert_eq!(runs.len(), 1, "{runs:?}");
+    runs[0].clone()
+}
+
+/// The steps of the last checkpoint recorded in timing.csv.
+fn checkpointed_step(out: &Path) -> u64 {
+    std::fs::read_dir(out)
+        .ok()
+        .and_then(|mut d| d.next())
+        .and_then(|e| std::fs::read_to_string(e.ok()?.path().join("timing.csv")).ok())
+        .and_then(|t| t.lines().last()?.split(',').next()?.parse().ok())
+        .unwrap_or(0)
+}
+
+#[test]
+fn interrupted_and_resumed_run_equals_uninterrupted_run() {
+    let dir = scratch("resume");
+    let config = write_config(&dir);
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    assert!(train_cmd(&config, &a).status().unwrap().success());
+
+    // Kill the second run twice, at different points, with SIGKILL.
+    let mut child = train_cmd(&config, &b).spawn().unwrap();
+    for kill_after in [500u64, 1000] {
+        let t0 = Instant::now();
+        while checkpointed_step(&b) < kill_after {
+            assert!(t0.elapsed() < Duration::from_secs(300), "no checkpoint");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        // Somewhere past the checkpoint, mid-way through logging.
+        std::thread::sleep(Duration::from_millis(150));
+        child.kill().unwrap();
+        child.wait().unwrap();
+        let run = only_run(&b);
+        assert!(
+            !run.join("summary.json").exists(),
+            "finished before the kill"
+        );
+        child = train_cmd(&config, &b).arg("--resume").spawn().unwrap();
+    }
+    assert!(child.wait().unwrap().success());
+
+    let (ra, rb) = (only_run(&a), only_run(&b));
+    for f in [
+        "metrics.csv",
+        "metrics.jsonl",
+        "eval.jsonl",
+        "eval_final.json",
+    ] {
+        let (x, y) = (
+            std::fs::read(ra.join(f)).unwrap(),
+            std::fs::read(rb.join(f)).unwrap(),
+        );
+        assert!(!x.is_empty(), "{f} is empty");
+        assert!(
+            x == y,
+            "{f} differs between the uninterrupted and the resumed run"
+        );
+    }
+    // Nothing half-written is left where a checkpoint is expected.
+    let ck = rb.join("checkpoints");
+    let names: Vec<String> = std::fs::read_dir(&ck)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .collect();
+    assert_eq!(names, vec!["latest".to_string()], "{names:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn finished_run_reports_evaluates_and_refuses_bad_input() {
+    let dir = scratch("report");
+    let config = write_config(&dir);
+    let out = dir.join("runs");
+    let st = train_cmd(&config, &out).status().unwrap();
+    assert!(st.success());
+    let run = only_run(&out);
+    for f in ["rewards", "success", "outcomes", "actions", "trajectories"] {
+        for ext in ["png", "svg"] {
+            let p = run.join("plots").join(format!("{f}.{ext}"));
+            let len = std::fs::metadata(&p).map(|m| m.len()).unwrap_or(0);
+            assert!(len > 1000, "{} missing or empty", p.display());
+        }
+    }
+    let md = std::fs::read_to_string(run.join("report.md")).unwrap();
+    assert!(md.contains("| sac_rrt |"), "{md}");
+
+    let o = Command::new(VEER)
+        .args(["eval", "--episodes", "2", "--run"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for k in [
+        "success_rate",
+        "collision_rate",
+        "timeout_rate",
+        "mean_return",
+        "mean_path_length_m",
+    ] {
+        assert!(v[k].is_number(), "{k} missing in {v}");
+    }
+    let rates = v["success_rate"].as_f64().unwrap()
+        + v["collision_rate"].as_f64().unwrap()
+        + v["timeout_rate"].as_f64().unwrap();
+    assert!((rates - 1.0).abs() < 1e-12);
+
+    // `report` again on the folder of runs.
+    let o = Command::new(VEER).arg("report").arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.join("report.md").is_file());
+
+    let bad: [&[&str]; 4] = [
+        &["train", "--guidance", "sideways", "--steps", "10"],
+        &["train", "--steps", "0"],
+        &["eval", "--run", "/nonexistent/veer-run"],
+        &["report", "/nonexistent/veer-runs"],
+    ];
+    for args in bad {
+        let o = Command::new(VEER)
+            .args(args)
+            .current_dir(&dir)
+            .output()
+            .unwrap();
+        assert!(!o.status.success(), "{args:?} succeeded");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains("Error") || err.contains("error"),
+            "{args:?}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    }
+    let mut cfg = std::fs::read_to_string(&config).unwrap();
+    cfg.push_str("\nbogus_field = 1\n");
+    std::fs::write(&config, cfg).unwrap();
+    let o = Command::new(VEER)
+        .args(["train", "--config"])
+        .arg(&config)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("bogus_field"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
