@@ -225,9 +225,12 @@ impl CollisionShape {
                 half_length_m,
             } => {
                 let l = link_from_shape.inverse_transform_point(p);
-                let dx = l.x.hypot(l.y) - radius_m;
+                // sqrt of the sum, not `hypot`: the inputs are metres (no overflow), and libm's
+                // hypot costs several times more on this hot path.
+                let dx = (l.x * l.x + l.y * l.y).sqrt() - radius_m;
                 let dz = l.z.abs() - half_length_m;
-                dx.max(dz).min(0.0) + dx.max(0.0).hypot(dz.max(0.0))
+                let (ox, oz) = (dx.max(0.0), dz.max(0.0));
+                dx.max(dz).min(0.0) + (ox * ox + oz * oz).sqrt()
             }
             ShapeKind::Box {
                 link_from_shape,
@@ -300,7 +303,7 @@ impl CollisionShape {
             } => {
                 let l = link_from_shape.inverse_transform_point(p);
                 let (r, h) = (*radius_m, *half_length_m);
-                let rho = l.x.hypot(l.y);
+                let rho = (l.x * l.x + l.y * l.y).sqrt();
                 let radial = if rho > 0.0 {
                     Vector3::new(l.x / rho, l.y / rho, 0.0)
                 } else {

@@ -1,7 +1,7 @@
 //! The paper's experiment end to end (SPEC §6): a training run in its own folder with its
 //! resolved config, cleanrl-named metrics (CSV and JSON lines), evaluation history, atomic
-//! checkpoints and resume ([`train`]); deterministic evaluation with outcome rates and traces
-//! ([`evaluation`]); the four-way comparison over seeds in parallel ([`compare`]); plots and a
+//! checkpoints and resume ([`train()`]); deterministic evaluation with outcome rates and traces
+//! ([`evaluation`]); the four-way comparison over seeds in parallel ([`compare()`]); plots and a
 //! markdown report from the logs of finished or interrupted runs ([`report`]). The `veer`
 //! binary puts a command line on all of it.
 //!

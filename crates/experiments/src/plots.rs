@@ -144,6 +144,8 @@ where
         .configure_mesh()
         .x_desc("environment steps")
         .y_desc(y_desc)
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_label_formatter(&|y| format!("{y:.0}"))
         .label_style((FONT_NAME, 15))
         .axis_desc_style((FONT_NAME, 17))
         .draw()?;
