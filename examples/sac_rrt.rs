@@ -36,7 +36,10 @@ struct Args {
     resume: bool,
 }
 
+#[allow(unsafe_code)]
 fn main() -> Result<()> {
+    // SAFETY: first thing in main; no thread has been spawned.
+    unsafe { veer::experiments::one_thread_per_run() };
     let args = Args::parse();
     let mut config = RunConfig::paper(Algo::Sac, parse_guidance(&args.guidance)?, args.seed);
     config.total_steps = args.steps;

@@ -33,3 +33,21 @@ pub use error::{Error, Result};
 pub use evaluation::{EpisodeTrace, EvalStats, Evaluation};
 pub use report::{ReportFiles, ScenarioRow, write_report};
 pub use train::{RunSummary, TrainOptions, evaluate_run, train};
+
+/// Makes candle run its elementwise ops on the calling thread (`CANDLE_NUM_THREADS=1`) and
+/// rayon use one thread (`RAYON_NUM_THREADS=1`), unless the user set them. candle's default is a
+/// pool of spinning workers, one per core, shared (behind one lock) by every run in the process:
+/// runs side by side then fight over it, and a run meant for one core takes two.
+///
+/// # Safety
+///
+/// Sets environment variables: call it first thing in `main`, before any thread is spawned.
+#[allow(unsafe_code)]
+pub unsafe fn one_thread_per_run() {
+    for key in ["CANDLE_NUM_THREADS", "RAYON_NUM_THREADS"] {
+        if std::env::var_os(key).is_none() {
+            // SAFETY: the caller guarantees no other thread exists yet.
+            unsafe { std::env::set_var(key, "1") };
+        }
+    }
+}

@@ -150,8 +150,14 @@ fn print_summary(s: &RunSummary) {
     );
 }
 
+#[allow(unsafe_code)]
 fn main() -> Result<()> {
     let cli = Cli::parse();
+    let many_threads = matches!(cli.command, Command::Train { threads: Some(t), .. } if t != 1);
+    if !many_threads {
+        // SAFETY: first thing in main; no thread has been spawned.
+        unsafe { veer_experiments::one_thread_per_run() };
+    }
     match cli.command {
         Command::Train {
             algo,
