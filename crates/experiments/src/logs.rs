@@ -86,6 +86,12 @@ fn line_step(line: &str) -> Option<u64> {
     }
 }
 
+/// The text up to its last newline: a run still writing (or killed mid-write) may have left a
+/// partial last line.
+fn complete_lines(text: &str) -> &str {
+    text.rfind('\n').map_or("", |i| &text[..=i])
+}
+
 /// Drops every line of the run's logs whose step is past `step` (and any torn last line),
 /// keeping headers. Missing files are fine.
 pub fn truncate_logs(run_dir: &Path, step: u64) -> Result<()> {
@@ -95,7 +101,7 @@ pub fn truncate_logs(run_dir: &Path, step: u64) -> Result<()> {
             continue;
         };
         // A last line without its newline was torn by a crash: drop it.
-        let complete = text.rfind('\n').map_or("", |i| &text[..=i]);
+        let complete = complete_lines(&text);
         let mut kept = String::with_capacity(complete.len());
         for (i, line) in complete.lines().enumerate() {
             let keep = match line_step(line) {
@@ -131,7 +137,8 @@ pub fn read_evals(run_dir: &Path) -> Result<Vec<EvalStats>> {
     let Ok(text) = std::fs::read_to_string(&path) else {
         return Ok(Vec::new());
     };
-    text.lines()
+    complete_lines(&text)
+        .lines()
         .filter(|l| !l.trim().is_empty())
         .map(|l| {
             serde_json::from_str(l).map_err(|e| Error::Malformed {
@@ -147,7 +154,7 @@ pub fn read_metrics(run_dir: &Path) -> Result<Vec<(u64, String, f64)>> {
     let path = run_dir.join(METRICS_CSV);
     let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
     let mut out = Vec::new();
-    for line in text.lines().skip(1) {
+    for line in complete_lines(&text).lines().skip(1) {
         let mut f = line.splitn(3, ',');
         let parsed = (|| {
             let s = f.next()?.parse().ok()?;
