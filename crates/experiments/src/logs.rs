@@ -176,7 +176,7 @@ pub fn read_metrics(run_dir: &Path) -> Result<Vec<(u64, String, f64)>> {
 }
 
 /// Where and how often the logger evaluates and checkpoints.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Copy)]
 pub struct LoggerSchedule {
     /// Steps between evaluations (0: none).
     pub eval_every_steps: u64,
@@ -292,16 +292,8 @@ impl Callback for RunLogger {
         let s = step.num_timesteps;
         let wrap = |e: Error| veer_rl::Error::environment(e);
         if let Some(e) = step.episode {
-            let keys: Vec<String> = e.info.keys().map(|k| format!("episode/{k}")).collect();
-            let mut v: Vec<(&str, f64)> = vec![
-                (names::EPISODIC_RETURN, e.episode_return),
-                (names::EPISODIC_LENGTH, e.length as f64),
-            ];
-            v.extend(
-                keys.iter()
-                    .map(String::as_str)
-                    .zip(e.info.values().copied()),
-            );
+            let m = e.metrics();
+            let v: Vec<(&str, f64)> = m.iter().map(|(k, x)| (k.as_str(), *x)).collect();
             self.record(s, &v).map_err(wrap)?;
             self.recent_success
                 .push_back(e.info.get("success").copied().unwrap_or(0.0));
@@ -317,7 +309,7 @@ impl Callback for RunLogger {
                 .collect();
             self.record(s, &v).map_err(wrap)?;
         }
-        let sch = self.schedule.clone();
+        let sch = self.schedule;
         if sch.eval_every_steps > 0 && s % sch.eval_every_steps == 0 {
             let ev = evaluate(
                 run.policy(),

@@ -29,6 +29,19 @@ pub struct EpisodeEnd {
     pub info: InfoMap,
 }
 
+impl EpisodeEnd {
+    /// The episode's metrics with cleanrl's names: `charts/episodic_return`,
+    /// `charts/episodic_length`, then each info key as `episode/{key}`.
+    pub fn metrics(&self) -> Vec<(String, f64)> {
+        let mut v = vec![
+            (names::EPISODIC_RETURN.to_string(), self.episode_return),
+            (names::EPISODIC_LENGTH.to_string(), self.length as f64),
+        ];
+        v.extend(self.info.iter().map(|(k, x)| (format!("episode/{k}"), *x)));
+        v
+    }
+}
+
 /// What happened in the step just taken.
 #[derive(Debug, Clone, Copy)]
 pub struct StepInfo<'a> {
@@ -238,16 +251,8 @@ impl MetricsCallback {
 impl Callback for MetricsCallback {
     fn on_step(&mut self, step: &StepInfo<'_>, _run: &TrainerView<'_>) -> Result<Control> {
         if let Some(e) = step.episode {
-            let keys: Vec<String> = e.info.keys().map(|k| format!("episode/{k}")).collect();
-            let mut v: Vec<(&str, f64)> = vec![
-                (names::EPISODIC_RETURN, e.episode_return),
-                (names::EPISODIC_LENGTH, e.length as f64),
-            ];
-            v.extend(
-                keys.iter()
-                    .map(String::as_str)
-                    .zip(e.info.values().copied()),
-            );
+            let m = e.metrics();
+            let v: Vec<(&str, f64)> = m.iter().map(|(k, x)| (k.as_str(), *x)).collect();
             for s in &mut self.sinks {
                 s.record(step.num_timesteps, &v)?;
             }
