@@ -12,6 +12,10 @@ use indicatif::{ProgressBar, ProgressStyle};
 use veer::rl::candle::Device;
 use veer::rl::{Callback, Control, Environment, Pendulum, StepInfo, TrainerView, evaluate};
 
+/// mimalloc: a training allocates and frees large tensors thousands of times a second.
+#[global_allocator]
+static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Clone, Copy, Debug, ValueEnum)]
 enum Algo {
     Sac,

@@ -16,6 +16,10 @@ use anyhow::Result;
 use clap::Parser;
 use veer::experiments::{Algo, RunConfig, TrainOptions, parse_guidance, train};
 
+/// mimalloc: a training allocates and frees large tensors thousands of times a second.
+#[global_allocator]
+static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// SAC + RRT on the paper's obstacle-avoidance scene.
 #[derive(Parser, Debug)]
 struct Args {

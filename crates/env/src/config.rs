@@ -200,7 +200,9 @@ pub struct GuidanceConfig {
     pub clearance_m: f64,
     /// Joint speed of the time-parameterised reference, rad/s (below the agent's 0.5). Default 0.35.
     pub reference_speed_radps: f64,
-    /// RRT-Connect settings (range in rad). Default range 0.5, 10,000 iterations, 1 s.
+    /// RRT-Connect settings (range in rad). Default range 0.5, 10,000 iterations and, in effect, no
+    /// wall-time budget (1e9 s; JSON has no infinity): a budget in seconds would make a seeded run
+    /// depend on how busy the machine is.
     pub planner: PlannerConfig,
     /// Random shortcut attempts on the found path. Default 100.
     pub shortcut_attempts: usize,
@@ -234,7 +236,7 @@ impl Default for GuidanceConfig {
             reference_speed_radps: 0.35,
             planner: PlannerConfig {
                 max_iterations: 10_000,
-                max_time_s: 1.0,
+                max_time_s: 1e9,
                 ..PlannerConfig::default()
             },
             shortcut_attempts: 100,

@@ -87,7 +87,8 @@ pub struct RunConfig {
     pub eval_seed: u64,
     /// Steps between checkpoints (0: only at the end).
     pub checkpoint_every_steps: u64,
-    /// Threads for the networks' matrix products (1 for parallel runs; 0: all cores).
+    /// Threads for the networks' matrix products (1 for parallel runs; 0: `VEER_THREADS`, else
+    /// every core). Results are the same bits at any count.
     pub threads: usize,
     /// The environment (scene, reward, guidance).
     pub env: ArmEnvConfig,

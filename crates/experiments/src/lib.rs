@@ -37,7 +37,9 @@ pub use train::{RunSummary, TrainOptions, evaluate_run, train};
 /// Makes candle run its elementwise ops on the calling thread (`CANDLE_NUM_THREADS=1`) and
 /// rayon use one thread (`RAYON_NUM_THREADS=1`), unless the user set them. candle's default is a
 /// pool of spinning workers, one per core, shared (behind one lock) by every run in the process:
-/// runs side by side then fight over it, and a run meant for one core takes two.
+/// runs side by side then fight over it, and a run meant for one core takes two. The networks'
+/// matrix products take their threads from `RunConfig::threads` instead (see
+/// [`veer_rl::set_num_threads`]).
 ///
 /// # Safety
 ///

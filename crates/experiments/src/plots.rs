@@ -220,8 +220,21 @@ where
             .iter()
             .map(|&k| format!("{} {:.0}%", names[k], 100.0 * p.shares[k]))
             .collect();
-        let center = (w as i32 / 2, h as i32 / 2 + 15);
+        // A pie is drawn in the backend's pixels, not the cell's: offset it by the cell's corner.
+        let (x0, y0) = cell.get_base_pixel();
+        let center = (x0 + w as i32 / 2, y0 + h as i32 / 2 + 15);
         let radius = (w.min(h) as f64 * 0.28).max(10.0);
+        if keep.len() == 1 {
+            // one outcome only: a whole disc (plotters draws a 100% slice as nothing)
+            let local = (w as i32 / 2, h as i32 / 2 + 15);
+            cell.draw(&Circle::new(local, radius as i32, cols[0].filled()))?;
+            cell.draw(&Text::new(
+                labels[0].clone(),
+                (local.0 - 40, local.1 + radius as i32 + 10),
+                (FONT_NAME, 15),
+            ))?;
+            continue;
+        }
         let mut pie = Pie::new(&center, &radius, &sizes, &cols, &labels);
         pie.label_style((FONT_NAME, 15).into_font());
         cell.draw(&pie)?;

@@ -143,8 +143,17 @@ fn finished_run_reports_evaluates_and_refuses_bad_input() {
     for f in ["rewards", "success", "outcomes", "actions", "trajectories"] {
         for ext in ["png", "svg"] {
             let p = run.join("plots").join(format!("{f}.{ext}"));
-            let len = std::fs::metadata(&p).map(|m| m.len()).unwrap_or(0);
-            assert!(len > 1000, "{} missing or empty", p.display());
+            let bytes = std::fs::read(&p).unwrap_or_default();
+            // a one-outcome pie is a single disc: a small but whole SVG
+            let (min, whole) = match ext {
+                "svg" => (500, bytes.trim_ascii_end().ends_with(b"</svg>")),
+                _ => (1000, bytes.starts_with(b"\x89PNG")),
+            };
+            assert!(
+                bytes.len() > min && whole,
+                "{} missing, empty or cut short",
+                p.display()
+            );
         }
     }
     let md = std::fs::read_to_string(run.join("report.md")).unwrap();

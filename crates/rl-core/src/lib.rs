@@ -29,6 +29,7 @@ pub mod metrics;
 pub mod nn;
 mod optim;
 mod pendulum;
+mod pool;
 mod space;
 mod toy;
 pub mod trainer;
@@ -45,6 +46,7 @@ pub use metrics::{CsvSink, JsonlSink, MemorySink, MetricSink};
 pub use nn::{Activation, LinearLayer, Mlp, linear_init, paired_vars, soft_update};
 pub use optim::{Adam, AdamConfig};
 pub use pendulum::{Pendulum, PendulumError};
+pub use pool::join;
 pub use space::BoxSpace;
 pub use toy::{ToyReach, ToyReachError};
 pub use trainer::{
@@ -53,17 +55,25 @@ pub use trainer::{
 
 static NUM_THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
-/// Sets the threads the networks' matrix products use (0: candle's default, which honours
-/// `RAYON_NUM_THREADS` and otherwise takes every core). Results are bit-identical for a given
-/// thread count; one thread per training is what parallel experiments want.
+/// Sets the threads the networks' matrix products use on CPU (0, the default: the `VEER_THREADS`
+/// environment variable if set, else every core). A product is split by rows over helper
+/// threads, so results are the same bits at any count; one thread per training is what parallel
+/// experiments want.
 pub fn set_num_threads(threads: usize) {
     NUM_THREADS.store(threads, std::sync::atomic::Ordering::Relaxed);
 }
 
 /// The threads the networks' matrix products use (see [`set_num_threads`]).
 pub fn num_threads() -> usize {
+    static DEFAULT: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
     match NUM_THREADS.load(std::sync::atomic::Ordering::Relaxed) {
-        0 => candle_core::utils::get_num_threads(),
+        0 => *DEFAULT.get_or_init(|| {
+            std::env::var("VEER_THREADS")
+                .ok()
+                .and_then(|t| t.parse().ok())
+                .filter(|&t| t > 0)
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        }),
         n => n,
     }
 }

@@ -4,11 +4,19 @@
 
 use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Storage, Tensor};
 
+/// Products with fewer multiply-adds than this stay on one thread (a thread costs more).
+const PAR_MIN_MACS: usize = 1 << 22;
+
 /// `dst (m x n) = [dst +] lhs (m x k) * rhs (k x n)`, each operand given by its element strides
-/// `(row stride, column stride)`, with gemm (the matmul crate candle uses) on candle's threads.
+/// `(row stride, column stride)`.
+///
+/// With `threads` above one (the network ops pass [`crate::num_threads`]), a large product is
+/// split by rows of `dst` over the helper threads of [`crate::pool`], each part a
+/// single-threaded product: every element is summed in the same order whatever the thread count
+/// (gemm's blocking depends on `k` only), so results are bit-identical at one thread and at many.
 #[allow(clippy::too_many_arguments)]
-#[allow(unsafe_code)]
 pub(crate) fn gemm_f32(
+    threads: usize,
     m: usize,
     n: usize,
     k: usize,
@@ -24,12 +32,86 @@ pub(crate) fn gemm_f32(
     if m == 0 || n == 0 {
         return;
     }
+    let dst = &mut dst[..m * n];
     if k == 0 {
         if !accumulate {
             dst.fill(0.0);
         }
         return;
     }
+    let threads = threads.min(m).max(1);
+    if threads == 1 || m * n * k < PAR_MIN_MACS {
+        gemm_serial(
+            m, n, k, dst, accumulate, lhs, lhs_rs, lhs_cs, rhs, rhs_rs, rhs_cs,
+        );
+        return;
+    }
+    let rows = m.div_ceil(threads);
+    let parts: Vec<std::sync::Mutex<&mut [f32]>> = dst
+        .chunks_mut(rows * n)
+        .map(std::sync::Mutex::new)
+        .collect();
+    crate::pool::run(parts.len(), &|t| {
+        // Each part is locked once, by one thread: never contended, never poisoned.
+        let mut part = parts[t].lock().unwrap_or_else(|e| e.into_inner());
+        // Rows `t * rows ..` of `lhs` start at this element (strides are non-negative).
+        let lhs = &lhs[t * rows * lhs_rs..];
+        let mt = part.len() / n;
+        gemm_serial(
+            mt, n, k, &mut part, accumulate, lhs, lhs_rs, lhs_cs, rhs, rhs_rs, rhs_cs,
+        );
+    });
+}
+
+/// `sum a[i] b[i]` over 16 lanes (vectorised), lanes then the tail added in a fixed order.
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 16];
+    let (ca, cb) = (a.chunks_exact(16), b.chunks_exact(16));
+    let tail: f32 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for j in 0..16 {
+            acc[j] += x[j] * y[j];
+        }
+    }
+    acc.iter().sum::<f32>() + tail
+}
+
+/// `dst = [dst +] a * x` elementwise.
+fn axpy(dst: &mut [f32], accumulate: bool, a: f32, x: &[f32]) {
+    if accumulate {
+        for (d, &x) in dst.iter_mut().zip(x) {
+            *d += a * x;
+        }
+    } else {
+        for (d, &x) in dst.iter_mut().zip(x) {
+            *d = a * x;
+        }
+    }
+}
+
+/// [`gemm_f32`] on the calling thread: the shapes of a network's one-output layer (a column
+/// result, a row result, an outer product) by hand, where gemm's kernels for them are several
+/// times slower than these loops; the rest by gemm.
+#[allow(clippy::too_many_arguments)]
+#[allow(unsafe_code)]
+fn gemm_serial(
+    m: usize,
+    n: usize,
+    k: usize,
+    dst: &mut [f32],
+    accumulate: bool,
+    lhs: &[f32],
+    lhs_rs: usize,
+    lhs_cs: usize,
+    rhs: &[f32],
+    rhs_rs: usize,
+    rhs_cs: usize,
+) {
     // Bounds: the largest index touched of each operand must be inside its slice.
     assert!(dst.len() >= m * n, "gemm: dst too small");
     assert!(
@@ -40,12 +122,34 @@ pub(crate) fn gemm_f32(
         (k - 1) * rhs_rs + (n - 1) * rhs_cs < rhs.len(),
         "gemm: rhs too small"
     );
-    let threads = crate::num_threads();
-    let par = if threads > 1 {
-        gemm::Parallelism::Rayon(threads)
-    } else {
-        gemm::Parallelism::None
-    };
+    let set = |d: &mut f32, v: f32| *d = if accumulate { *d + v } else { v };
+    if n == 1 && lhs_cs == 1 && rhs_rs == 1 {
+        // A matrix of contiguous rows times a contiguous column: one dot product per row.
+        for (i, d) in dst.iter_mut().take(m).enumerate() {
+            set(d, dot(&lhs[i * lhs_rs..][..k], &rhs[..k]));
+        }
+        return;
+    }
+    if m == 1 && rhs_cs == 1 {
+        // A row vector times a matrix of contiguous rows: a sum of scaled rows.
+        let row = &mut dst[..n];
+        for p in 0..k {
+            axpy(
+                row,
+                accumulate || p > 0,
+                lhs[p * lhs_cs],
+                &rhs[p * rhs_rs..][..n],
+            );
+        }
+        return;
+    }
+    if k == 1 && rhs_cs == 1 {
+        // An outer product.
+        for (i, row) in dst.chunks_exact_mut(n).take(m).enumerate() {
+            axpy(row, accumulate, lhs[i * lhs_rs], &rhs[..n]);
+        }
+        return;
+    }
     // SAFETY: the asserts above keep every element gemm reads or writes inside the slices;
     // `dst` is borrowed mutably and does not alias `lhs` or `rhs` (distinct borrows).
     unsafe {
@@ -68,7 +172,7 @@ pub(crate) fn gemm_f32(
             false,
             false,
             false,
-            par,
+            gemm::Parallelism::None,
         )
     }
 }
@@ -131,7 +235,20 @@ impl CustomOp3 for LinearOp {
             y.extend_from_slice(b);
         }
         // y += x (bsz x inp) * Wᵀ (inp x out); Wᵀ[p][j] = W[j][p] at j * inp + p.
-        gemm_f32(bsz, out, inp, &mut y, true, x, inp, 1, w, 1, inp);
+        gemm_f32(
+            crate::num_threads(),
+            bsz,
+            out,
+            inp,
+            &mut y,
+            true,
+            x,
+            inp,
+            1,
+            w,
+            1,
+            inp,
+        );
         if self.relu {
             for v in &mut y {
                 *v = v.max(0.0);
@@ -166,7 +283,20 @@ impl CustomOp3 for LinearOp {
             let mut dx = vec![0.0f32; bsz * inp];
             // dx (bsz x inp) = g (bsz x out) * W (out x inp)
             with_slice(w, |w| {
-                gemm_f32(bsz, inp, out, &mut dx, false, &g, out, 1, w, inp, 1);
+                gemm_f32(
+                    crate::num_threads(),
+                    bsz,
+                    inp,
+                    out,
+                    &mut dx,
+                    false,
+                    &g,
+                    out,
+                    1,
+                    w,
+                    inp,
+                    1,
+                );
                 Ok(())
             })?;
             Some(Tensor::from_vec(dx, (bsz, inp), dev)?)
@@ -177,7 +307,20 @@ impl CustomOp3 for LinearOp {
             let mut dw = vec![0.0f32; out * inp];
             // dW (out x inp) = gᵀ (out x bsz) * x (bsz x inp); gᵀ[j][i] = g[i * out + j].
             with_slice(x, |x| {
-                gemm_f32(out, inp, bsz, &mut dw, false, &g, 1, out, x, inp, 1);
+                gemm_f32(
+                    crate::num_threads(),
+                    out,
+                    inp,
+                    bsz,
+                    &mut dw,
+                    false,
+                    &g,
+                    1,
+                    out,
+                    x,
+                    inp,
+                    1,
+                );
                 Ok(())
             })?;
             let mut db = vec![0.0f32; out];
@@ -210,5 +353,122 @@ pub(crate) fn linear(
         x.apply_op3(w, b, op)
     } else {
         x.apply_op3_no_bwd(w, b, &op)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Operands `(m x k)` and `(k x n)` in either layout, with the reference product in f64.
+    struct Case {
+        m: usize,
+        n: usize,
+        k: usize,
+        lhs: Vec<f32>,
+        lhs_t: bool,
+        rhs: Vec<f32>,
+        rhs_t: bool,
+    }
+
+    impl Case {
+        fn new(m: usize, n: usize, k: usize, lhs_t: bool, rhs_t: bool) -> Self {
+            let val = |i: usize, s: f32| ((i as f32 * s).sin() * 2.0).round() / 4.0 + 0.125;
+            Self {
+                m,
+                n,
+                k,
+                lhs: (0..m * k).map(|i| val(i, 0.71)).collect(),
+                lhs_t,
+                rhs: (0..k * n).map(|i| val(i, 1.37)).collect(),
+                rhs_t,
+            }
+        }
+
+        fn lhs_strides(&self) -> (usize, usize) {
+            if self.lhs_t { (1, self.m) } else { (self.k, 1) }
+        }
+
+        fn rhs_strides(&self) -> (usize, usize) {
+            if self.rhs_t { (1, self.k) } else { (self.n, 1) }
+        }
+
+        fn reference(&self, init: f32) -> Vec<f64> {
+            let ((lr, lc), (rr, rc)) = (self.lhs_strides(), self.rhs_strides());
+            let mut out = vec![init as f64; self.m * self.n];
+            for i in 0..self.m {
+                for j in 0..self.n {
+                    for p in 0..self.k {
+                        out[i * self.n + j] +=
+                            self.lhs[i * lr + p * lc] as f64 * self.rhs[p * rr + j * rc] as f64;
+                    }
+                }
+            }
+            out
+        }
+
+        fn run(&self, threads: usize, accumulate: bool, init: f32) -> Vec<f32> {
+            let ((lr, lc), (rr, rc)) = (self.lhs_strides(), self.rhs_strides());
+            let mut dst = vec![if accumulate { init } else { f32::NAN }; self.m * self.n];
+            let (m, n, k) = (self.m, self.n, self.k);
+            gemm_f32(
+                threads, m, n, k, &mut dst, accumulate, &self.lhs, lr, lc, &self.rhs, rr, rc,
+            );
+            dst
+        }
+    }
+
+    #[test]
+    fn every_path_matches_the_reference_product() {
+        // The shapes of an MLP's forward and backward passes: one-output layers, single samples,
+        // outer products, and general products, with both layouts of each operand.
+        let shapes = [
+            (512, 1, 256),
+            (1, 256, 21),
+            (1, 256, 512),
+            (512, 256, 1),
+            (37, 19, 23),
+            (256, 256, 512),
+        ];
+        for (m, n, k) in shapes {
+            for (lhs_t, rhs_t) in [(false, false), (false, true), (true, false), (true, true)] {
+                let case = Case::new(m, n, k, lhs_t, rhs_t);
+                for accumulate in [false, true] {
+                    let want = case.reference(if accumulate { 0.5 } else { 0.0 });
+                    let got = case.run(1, accumulate, 0.5);
+                    for (g, w) in got.iter().zip(&want) {
+                        let tol = 1e-5 * (1.0 + w.abs()) * (k as f64).sqrt();
+                        assert!(
+                            (*g as f64 - w).abs() <= tol,
+                            "{m}x{n}x{k} lhs_t {lhs_t} rhs_t {rhs_t} acc {accumulate}: {g} vs {w}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn threads_change_no_bit() {
+        for (m, n, k) in [
+            (512, 256, 256),
+            (256, 256, 512),
+            (1024, 256, 21),
+            (301, 97, 700),
+        ] {
+            for (lhs_t, rhs_t) in [(false, true), (true, false)] {
+                let case = Case::new(m, n, k, lhs_t, rhs_t);
+                let one = case.run(1, true, 0.25);
+                for threads in [2, 3] {
+                    let many = case.run(threads, true, 0.25);
+                    assert!(
+                        one.iter()
+                            .zip(&many)
+                            .all(|(a, b)| a.to_bits() == b.to_bits()),
+                        "{m}x{n}x{k} on {threads} threads differs from one thread"
+                    );
+                }
+            }
+        }
     }
 }

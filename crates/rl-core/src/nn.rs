@@ -192,6 +192,11 @@ impl Mlp {
         Ok(h)
     }
 
+    /// Every weight and bias, input layer first.
+    pub fn vars(&self) -> impl Iterator<Item = &Var> {
+        self.layers.iter().flat_map(|l| [&l.weight, &l.bias])
+    }
+
     /// Multiply-adds of one forward pass per sample.
     pub fn macs_per_sample(&self) -> usize {
         self.layers.iter().map(|l| l.in_dim() * l.out_dim()).sum()

@@ -1,7 +1,8 @@
 //! One SAC update at the paper's settings (batch 512, obs 14, act 7, 256x256, fixed alpha 0.1,
 //! Adam 5e-5) on CPU, and the per-step cost of action selection. The PyTorch counterpart is
 //! `shared/baselines/sac_update_torch.py bench plain|tuned THREADS`; run both in one sitting.
-//! Threads: set `RAYON_NUM_THREADS` (candle's matmul threads) to 1 or 2.
+//! Threads: `VEER_THREADS=1|2` (the matrix products' threads, default 1; results are the same
+//! bits at any count). candle's elementwise ops stay on the calling thread.
 
 use std::hint::black_box;
 
@@ -11,6 +12,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use veer_rl::{BoxSpace, OffPolicyAgent, ReplayBuffer};
 use veer_sac::{SacConfig, SacNets};
+
+#[global_allocator]
+static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 const OBS: usize = 14;
 const ACT: usize = 7;
@@ -32,8 +36,14 @@ fn flops_per_update() -> f64 {
     2.0 * BATCH as f64 * (target + critic_step + actor_step)
 }
 
+#[allow(unsafe_code)]
 fn bench(c: &mut Criterion) {
-    let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "default".into());
+    // SAFETY: criterion calls this before the bench spawns any thread of its own.
+    unsafe { std::env::set_var("CANDLE_NUM_THREADS", "1") };
+    if std::env::var_os("VEER_THREADS").is_none() {
+        veer_rl::set_num_threads(1);
+    }
+    let threads = veer_rl::num_threads();
     let obs_space = BoxSpace::uniform(OBS, f32::NEG_INFINITY, f32::INFINITY).unwrap();
     let act_space = BoxSpace::uniform(ACT, -1.0, 1.0).unwrap();
     let mut nets = SacNets::new(SacConfig::paper(), &obs_space, &act_space, &Device::Cpu).unwrap();

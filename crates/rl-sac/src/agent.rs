@@ -4,6 +4,7 @@ use std::cell::RefCell;
 use std::collections::HashMap;
 use std::path::Path;
 
+use candle_core::backprop::GradStore;
 use candle_core::{D, DType, Device, Tensor, Var};
 use candle_nn::VarMap;
 use rand::SeedableRng;
@@ -290,11 +291,16 @@ impl SacNets {
         } else {
             (&self.qf1, &self.qf2)
         };
-        if track {
-            Ok((a.forward(&x)?, b.forward(&x)?))
-        } else {
-            Ok((a.forward_no_grad(&x)?, b.forward_no_grad(&x)?))
-        }
+        let forward = |net: &Mlp| {
+            if track {
+                net.forward(&x)
+            } else {
+                net.forward_no_grad(&x)
+            }
+        };
+        // The twin critics are independent: side by side when there are two threads.
+        let (qa, qb) = veer_rl::join(|| forward(a), || forward(b));
+        Ok((qa?, qb?))
     }
 
     /// The critic target `r + gamma (1 - terminated) (min Q_target(s', a') - alpha log π(a'|s'))`
@@ -349,11 +355,23 @@ impl SacNets {
 
         // Critic.
         let y = self.td_target(&next_obs, &rew, &term, eps_next, alpha)?;
-        let (q1, q2) = self.q_pair(&obs, &act, false, true)?;
-        let l1 = (&q1 - &y)?.sqr()?.mean_all()?;
-        let l2 = (&q2 - &y)?.sqr()?.mean_all()?;
+        // qf_loss = (l1 + l2) / 2; each critic's gradient is that of its own half, computed for
+        // both critics side by side (the same bits as one backward pass through the sum).
+        let x = Tensor::cat(&[&obs, &act], 1)?;
+        let critic_half = |net: &Mlp| -> Result<(Tensor, Tensor, GradStore)> {
+            let q = net.forward(&x)?;
+            let l = (&q - &y)?.sqr()?.mean_all()?;
+            let grads = (&l * 0.5)?.backward()?;
+            Ok((q, l, grads))
+        };
+        let (h1, h2) = veer_rl::join(|| critic_half(&self.qf1), || critic_half(&self.qf2));
+        let ((q1, l1, mut grads), (q2, l2, grads2)) = (h1?, h2?);
+        for var in self.qf2.vars() {
+            if let Some(g) = grads2.get(var.as_tensor()) {
+                grads.insert(var.as_tensor(), g.clone());
+            }
+        }
         let qf_loss = ((&l1 + &l2)? * 0.5)?;
-        let grads = qf_loss.backward()?;
         self.critic_opt.step(&grads)?;
         out.push((names::QF1_VALUES, q1.mean_all()?.to_scalar::<f32>()? as f64));
         out.push((names::QF2_VALUES, q2.mean_all()?.to_scalar::<f32>()? as f64));
@@ -364,10 +382,11 @@ impl SacNets {
         // Actor.
         // The critics' weights are fixed here: gradients flow to the action only.
         let x_pi = Tensor::cat(&[&obs, &a_pi], 1)?;
-        let (p1, p2) = (
-            self.qf1.forward_fixed_weights(&x_pi)?,
-            self.qf2.forward_fixed_weights(&x_pi)?,
+        let (p1, p2) = veer_rl::join(
+            || self.qf1.forward_fixed_weights(&x_pi),
+            || self.qf2.forward_fixed_weights(&x_pi),
         );
+        let (p1, p2) = (p1?, p2?);
         let actor_loss = ((logp_pi * alpha)? - p1.minimum(&p2)?)?.mean_all()?;
         let grads = actor_loss.backward()?;
         self.actor_opt.step(&grads)?;

@@ -214,6 +214,37 @@ fn same_seed_gives_bit_identical_runs() {
     assert_ne!(w1, w3);
 }
 
+/// Matrix products split over two threads, and the twin critics run side by side, give the same
+/// bits as one thread: at the paper's widths and batch, where the products are large enough to be
+/// split.
+#[test]
+fn thread_count_changes_no_bit() {
+    let run = |threads: usize| {
+        veer_rl::set_num_threads(threads);
+        let mut env = ToyReach::default();
+        let config = SacConfig {
+            net_arch: vec![256, 256],
+            batch_size: 512,
+            learning_starts: 40,
+            ..small(3)
+        };
+        let mut sac = Sac::new(
+            config,
+            env.observation_space(),
+            env.action_space(),
+            &Device::Cpu,
+        )
+        .unwrap();
+        let mut mem = MetricsCallback::new(vec![Box::new(MemorySink::default())]);
+        sac.learn(&mut env, 60, &mut [&mut mem]).unwrap();
+        weights(&sac)
+    };
+    let one = run(1);
+    let two = run(2);
+    veer_rl::set_num_threads(0);
+    assert!(one == two, "weights differ between one and two threads");
+}
+
 /// Killing and resuming from a checkpoint (mid-episode, with buffer) gives the same final
 /// weights and evaluation as an uninterrupted run.
 #[test]

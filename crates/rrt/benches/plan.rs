@@ -1,14 +1,16 @@
 //! Planning on the iiwa benchmark problem set (`tests/data/iiwa_problems.json`), all in one
 //! criterion group so the ratios come from one run:
 //!
-//! - (a) end to end, as a user would assemble each today: ours (`RrtConnect`, certified motion
-//!   validation, our collision check) against the `rrt` crate (openrr) with `k` FK and parry
-//!   capsule/cylinder-vs-ball queries on the same primitives URDF;
+//! - (a) end to end, as a user would assemble each today: ours (`RrtConnect` with our collision
+//!   check, edges validated by rrt's `ClearanceMotionValidator` on the arm's clearance, or by the
+//!   collision crate's per-link certified check) against the `rrt` crate (openrr) with `k` FK and
+//!   parry capsule/cylinder-vs-ball queries on the same primitives URDF;
 //! - (b) planner against planner, both given our collision check (the `rrt` crate validates vertices
 //!   only, as it does).
 //!
 //! Each criterion iteration plans one problem (cycling through the set, a new seed each time), so
-//! the reported time is the mean per plan. Before measuring, a summary with the median and p95 per
+//! the reported time is the mean per plan: a few seeds of the hardest problem (16) take thousands
+//! of iterations, so compare the medians of the summary too. Before measuring, a summary with the median and p95 per
 //! plan, checks per plan, solved counts, dense re-check failures (0.01 rad) and the share of time
 //! spent in collision checking is printed to stderr.
 
@@ -20,7 +22,9 @@ use std::f64::consts::FRAC_PI_2;
 use std::hint::black_box;
 use std::time::Instant;
 
-use common::{ArmValidity, IiwaChecker, MARGIN_M, Primitive, Problem, dense_check, load_problems};
+use common::{
+    ArmMotion, ArmValidity, IiwaChecker, MARGIN_M, Primitive, Problem, dense_check, load_problems,
+};
 use criterion::{Criterion, criterion_group, criterion_main};
 use parry3d_f64::math::{Pose, Rotation, Vector};
 use parry3d_f64::shape::{Ball, Capsule, Cylinder, Shape};
@@ -34,6 +38,9 @@ use veer_rrt::{
 /// The `rrt` crate's extension step, rad (its only parameter besides the try budget).
 const PEER_EXTEND_RAD: f64 = 0.2;
 const PEER_MAX_TRY: usize = 20_000;
+/// Our motion validators give up on an edge (invalid) after this many states: an edge that
+/// grazes a sphere costs thousands of states to certify, and the planner does better elsewhere.
+const MAX_MOTION_STATES: usize = 1000;
 
 /// The peer's collision check: `k` FK of the primitives URDF plus parry distance queries.
 struct PeerChecker {
@@ -161,6 +168,8 @@ struct Ours {
     planner: RrtConnect,
     motion: ClearanceMotionValidator,
     checkers: Vec<ArmValidity>,
+    /// The collision crate's per-link certified motion check, one per problem.
+    arm_motions: Vec<ArmMotion>,
 }
 
 impl Ours {
@@ -179,8 +188,14 @@ impl Ours {
                 ..PlannerConfig::default()
             })
             .expect("config"),
-            motion: ClearanceMotionValidator::new(rates, 1e-4).expect("rates"),
+            motion: ClearanceMotionValidator::new(rates, 1e-4)
+                .expect("rates")
+                .with_max_states(MAX_MOTION_STATES),
             checkers,
+            arm_motions: problems
+                .iter()
+                .map(|p| ArmMotion::new(robot.clone(), &p.spheres, MAX_MOTION_STATES))
+                .collect(),
         }
     }
 
@@ -197,6 +212,21 @@ impl Ours {
             )
             .ok()
     }
+
+    /// As [`Ours::plan`], edges validated by the collision crate's per-link certified check.
+    fn plan_arm(&mut self, i: usize, p: &Problem, seed: u64) -> Option<veer_rrt::Solution> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        self.planner
+            .solve(
+                &self.space,
+                &mut self.checkers[i],
+                &mut self.arm_motions[i],
+                &p.start,
+                &p.goal,
+                &mut rng,
+            )
+            .ok()
+    }
 }
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
@@ -207,7 +237,11 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
 fn summary(robot: &Robot, problems: &[Problem], ours: &mut Ours, peers: &[PeerChecker]) {
     let lower = robot.lower_limits();
     let upper = robot.upper_limits();
-    let seeds = 5u64;
+    // seeds per problem in the summary (`PLAN_SEEDS`, default 5)
+    let seeds: u64 = std::env::var("PLAN_SEEDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(5);
     let n = problems.len() as u64 * seeds;
     // per-check cost of each collision check, on random configurations
     let mut rng = ChaCha8Rng::seed_from_u64(0);
@@ -267,6 +301,31 @@ fn summary(robot: &Robot, problems: &[Problem], ours: &mut Ours, peers: &[PeerCh
     }
     report(
         "ours (veer-rrt + our check)",
+        &mut times,
+        &mut checks,
+        solved,
+        bad,
+        ours_check_s,
+    );
+
+    let (mut times, mut checks, mut solved, mut bad) = (Vec::new(), Vec::new(), 0, 0);
+    for s in 0..seeds {
+        for (i, p) in problems.iter().enumerate() {
+            let before = ours.arm_motions[i].states;
+            let t = Instant::now();
+            let sol = ours.plan_arm(i, p, s);
+            times.push(t.elapsed().as_secs_f64());
+            if let Some(sol) = sol {
+                solved += 1;
+                let states = ours.arm_motions[i].states - before;
+                checks.push((sol.stats.validity_checks + states) as f64);
+                let mut ind = IiwaChecker::new(robot.clone(), p.spheres.clone());
+                bad += dense_check(&mut ind, &sol.path.to_vecs(), 0.01).is_some() as u64;
+            }
+        }
+    }
+    report(
+        "ours (per-link certified edges)",
         &mut times,
         &mut checks,
         solved,
@@ -340,6 +399,14 @@ fn bench_plan(c: &mut Criterion) {
             k += 1;
             let i = (k % problems.len() as u64) as usize;
             black_box(ours.plan(i, &problems[i], k))
+        })
+    });
+    let mut k = 0u64;
+    group.bench_function("a_ours_per_link_edges_end_to_end", |b| {
+        b.iter(|| {
+            k += 1;
+            let i = (k % problems.len() as u64) as usize;
+            black_box(ours.plan_arm(i, &problems[i], k))
         })
     });
     let mut k = 0u64;

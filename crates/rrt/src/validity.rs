@@ -203,12 +203,16 @@ impl<S: ConfigurationSpace + ?Sized> MotionValidator<S> for DiscreteMotionValida
 /// both ends by these certified steps. A clearance at or below `min_clearance` counts as invalid, so
 /// the walk always ends (the answer is conservative by that much).
 ///
+/// A motion that needs more than [`max_states`](Self::with_max_states) states to certify (one that
+/// grazes an obstacle) counts as invalid: the planner looks elsewhere instead of paying for it.
+///
 /// A checker whose `clearance` returns `None`, or rates of another length than the space's
 /// dimension, make every motion invalid.
 #[derive(Debug, Clone)]
 pub struct ClearanceMotionValidator {
     rates: Vec<f64>,
     min_clearance: f64,
+    max_states: usize,
     scratch: Vec<f64>,
     diff: Vec<f64>,
 }
@@ -233,6 +237,7 @@ impl ClearanceMotionValidator {
         Ok(Self {
             rates,
             min_clearance,
+            max_states: usize::MAX,
             scratch: vec![0.0; n],
             diff: vec![0.0; n],
         })
@@ -241,6 +246,12 @@ impl ClearanceMotionValidator {
     /// The per-axis clearance rates.
     pub fn rates(&self) -> &[f64] {
         &self.rates
+    }
+
+    /// Gives up (invalid) on a motion after `max_states` clearance queries (default: no limit).
+    pub fn with_max_states(mut self, max_states: usize) -> Self {
+        self.max_states = max_states.max(2);
+        self
     }
 }
 
@@ -282,7 +293,12 @@ impl<S: ConfigurationSpace + ?Sized> MotionValidator<S> for ClearanceMotionValid
         let inv = 1.0 / rate;
         let mut ta = c_from * inv;
         let mut tb = 1.0 - c_to * inv;
+        let mut budget = self.max_states.saturating_sub(2);
         while ta < tb {
+            if budget < 2 {
+                return false;
+            }
+            budget -= 2;
             space.interpolate(from, to, ta, &mut self.scratch);
             let Some(c) = clear(checker, &self.scratch) else {
                 return false;
@@ -379,6 +395,22 @@ mod tests {
         }
         let mut cert = ClearanceMotionValidator::new(vec![1.0, 1.0], 1e-9).unwrap();
         assert!(!cert.check_motion(&space, &mut Wall, &a, &b));
+        // a free motion that grazes an obstacle (clearance 1e-6 at x = 0, growing ten times
+        // slower than the rate allows) takes a few hundred certified steps: accepted without a
+        // budget, refused with a budget of eight states
+        struct Graze;
+        impl StateValidityChecker for Graze {
+            fn is_valid(&mut self, _: &[f64]) -> bool {
+                true
+            }
+            fn clearance(&mut self, s: &[f64]) -> Option<f64> {
+                Some(0.1 * s[0].abs() + 1e-6)
+            }
+        }
+        assert!(cert.check_motion(&space, &mut Graze, &a, &b));
+        let mut budget = cert.clone().with_max_states(8);
+        assert!(!budget.check_motion(&space, &mut Graze, &a, &b));
+        assert!(budget.check_motion(&space, &mut Graze, &a, &[-0.5, 0.05]));
         let c = [-0.5, 0.9];
         assert!(cert.check_motion(&space, &mut Wall, &a, &c));
         assert!(!cert.check_motion(&space, &mut |_: &[f64]| true, &a, &c));

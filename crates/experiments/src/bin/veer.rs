@@ -9,6 +9,10 @@ use veer_experiments::{
     evaluate_run, parse_guidance, write_report,
 };
 
+/// mimalloc: a training allocates and frees large tensors thousands of times a second.
+#[global_allocator]
+static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// Dynamic obstacle avoidance for a KUKA iiwa: RRT guidance plus SAC or DDPG.
 #[derive(Parser, Debug)]
 #[command(name = "veer", version, about)]
@@ -153,11 +157,8 @@ fn print_summary(s: &RunSummary) {
 #[allow(unsafe_code)]
 fn main() -> Result<()> {
     let cli = Cli::parse();
-    let many_threads = matches!(cli.command, Command::Train { threads: Some(t), .. } if t != 1);
-    if !many_threads {
-        // SAFETY: first thing in main; no thread has been spawned.
-        unsafe { veer_experiments::one_thread_per_run() };
-    }
+    // SAFETY: first thing in main; no thread has been spawned.
+    unsafe { veer_experiments::one_thread_per_run() };
     match cli.command {
         Command::Train {
             algo,

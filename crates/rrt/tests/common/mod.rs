@@ -281,11 +281,21 @@ pub struct ArmValidity {
 
 impl ArmValidity {
     pub fn new(robot: Robot, spheres: &[Sphere]) -> Self {
+        Self::with_max_states(
+            robot,
+            spheres,
+            veer_collision::CheckerConfig::default().max_certified_states,
+        )
+    }
+
+    /// As [`ArmValidity::new`], the certified motion check giving up after `max_states` states.
+    pub fn with_max_states(robot: Robot, spheres: &[Sphere], max_states: usize) -> Self {
         let checker = veer_collision::ArmChecker::new(
             robot,
             veer_collision::CheckerConfig {
                 margin_m: MARGIN_M,
                 self_collision: false,
+                max_certified_states: max_states,
                 ..veer_collision::CheckerConfig::default()
             },
         )
@@ -335,5 +345,48 @@ impl StateValidityChecker for ArmValidity {
         self.checker
             .clearance(q, &self.spheres, &mut self.scratch)
             .ok()
+    }
+}
+
+/// The collision crate's certified motion check (per-link clearance against per-link
+/// displacement bounds, bisecting where a bound does not certify) as an rrt motion validator: how
+/// a user who has the collision crate validates edges. It checks against its own copy of the
+/// problem's spheres; the planner's checker is not consulted. Counts the states it evaluates.
+#[allow(dead_code)]
+pub struct ArmMotion {
+    pub arm: ArmValidity,
+    pub states: u64,
+}
+
+#[allow(dead_code)]
+impl ArmMotion {
+    /// Motions that need more than `max_states` states to certify count as invalid.
+    pub fn new(robot: Robot, spheres: &[Sphere], max_states: usize) -> Self {
+        Self {
+            arm: ArmValidity::with_max_states(robot, spheres, max_states),
+            states: 0,
+        }
+    }
+}
+
+impl<S: veer_rrt::ConfigurationSpace + ?Sized> veer_rrt::MotionValidator<S> for ArmMotion {
+    fn check_motion<V: StateValidityChecker + ?Sized>(
+        &mut self,
+        _space: &S,
+        _checker: &mut V,
+        from: &[f64],
+        to: &[f64],
+    ) -> bool {
+        let a = &mut self.arm;
+        match a
+            .checker
+            .check_motion_certified(from, to, &a.spheres, &mut a.scratch)
+        {
+            Ok(m) => {
+                self.states += m.states_checked as u64;
+                m.status == veer_collision::MotionStatus::Valid
+            }
+            Err(_) => false,
+        }
     }
 }
