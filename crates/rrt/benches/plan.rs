@@ -285,53 +285,33 @@ fn summary(robot: &Robot, problems: &[Problem], ours: &mut Ours, peers: &[PeerCh
         );
     };
 
-    let (mut times, mut checks, mut solved, mut bad) = (Vec::new(), Vec::new(), 0, 0);
-    for s in 0..seeds {
-        for (i, p) in problems.iter().enumerate() {
-            let t = Instant::now();
-            let sol = ours.plan(i, p, s);
-            times.push(t.elapsed().as_secs_f64());
-            if let Some(sol) = sol {
-                solved += 1;
-                checks.push(sol.stats.validity_checks as f64);
-                let mut ind = IiwaChecker::new(robot.clone(), p.spheres.clone());
-                bad += dense_check(&mut ind, &sol.path.to_vecs(), 0.01).is_some() as u64;
+    for (label, per_link) in [
+        ("ours (veer-rrt + our check)", false),
+        ("ours (per-link certified edges)", true),
+    ] {
+        let (mut times, mut checks, mut solved, mut bad) = (Vec::new(), Vec::new(), 0, 0);
+        for s in 0..seeds {
+            for (i, p) in problems.iter().enumerate() {
+                let before = ours.arm_motions[i].states;
+                let t = Instant::now();
+                let sol = if per_link {
+                    ours.plan_arm(i, p, s)
+                } else {
+                    ours.plan(i, p, s)
+                };
+                times.push(t.elapsed().as_secs_f64());
+                if let Some(sol) = sol {
+                    solved += 1;
+                    // the per-link validator's states are not seen by the planner's counter
+                    let states = ours.arm_motions[i].states - before;
+                    checks.push((sol.stats.validity_checks + states) as f64);
+                    let mut ind = IiwaChecker::new(robot.clone(), p.spheres.clone());
+                    bad += dense_check(&mut ind, &sol.path.to_vecs(), 0.01).is_some() as u64;
+                }
             }
         }
+        report(label, &mut times, &mut checks, solved, bad, ours_check_s);
     }
-    report(
-        "ours (veer-rrt + our check)",
-        &mut times,
-        &mut checks,
-        solved,
-        bad,
-        ours_check_s,
-    );
-
-    let (mut times, mut checks, mut solved, mut bad) = (Vec::new(), Vec::new(), 0, 0);
-    for s in 0..seeds {
-        for (i, p) in problems.iter().enumerate() {
-            let before = ours.arm_motions[i].states;
-            let t = Instant::now();
-            let sol = ours.plan_arm(i, p, s);
-            times.push(t.elapsed().as_secs_f64());
-            if let Some(sol) = sol {
-                solved += 1;
-                let states = ours.arm_motions[i].states - before;
-                checks.push((sol.stats.validity_checks + states) as f64);
-                let mut ind = IiwaChecker::new(robot.clone(), p.spheres.clone());
-                bad += dense_check(&mut ind, &sol.path.to_vecs(), 0.01).is_some() as u64;
-            }
-        }
-    }
-    report(
-        "ours (per-link certified edges)",
-        &mut times,
-        &mut checks,
-        solved,
-        bad,
-        ours_check_s,
-    );
 
     for (label, use_ours) in [
         ("rrt crate + k + parry", false),
