@@ -49,7 +49,38 @@ pub struct Scratch {
     q: Vec<f64>,
     values: Vec<f64>,
     stack: Vec<(f64, usize, f64, usize)>,
+    end: EndState,
 }
+
+/// The end state of the last motion [`ArmChecker::check_motion_certified`] accepted, with its
+/// clearances: a tree grown by steps starts its next motion there, and need not evaluate it again.
+#[derive(Debug, Clone, Default)]
+struct EndState {
+    /// [`ArmChecker`]'s identity (0: empty).
+    checker: u64,
+    q: Vec<f64>,
+    spheres: Vec<Sphere>,
+    values: Vec<f64>,
+}
+
+impl EndState {
+    fn matches(&self, checker: u64, q: &[f64], spheres: &[Sphere]) -> bool {
+        self.checker == checker && self.q == q && self.spheres == spheres
+    }
+
+    fn set(&mut self, checker: u64, q: &[f64], spheres: &[Sphere], values: &[f64]) {
+        self.checker = checker;
+        self.q.clear();
+        self.q.extend_from_slice(q);
+        self.spheres.clear();
+        self.spheres.extend_from_slice(spheres);
+        self.values.clear();
+        self.values.extend_from_slice(values);
+    }
+}
+
+/// Identities of checkers (geometry, configuration and pairs), for [`EndState`].
+static NEXT_CHECKER_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
 impl Scratch {
     /// The link poses of the last state evaluated (world_from_link).
@@ -117,6 +148,8 @@ pub struct ArmChecker {
     pairs: Vec<(usize, usize)>,
     /// rates[l * dof + v]: displacement bound of link l per unit of variable v.
     rates: Vec<f64>,
+    /// Changes with the checked pairs (see [`EndState`]).
+    id: u64,
 }
 
 fn check_param(name: &'static str, value: f64, ok: bool, reason: &'static str) -> Result<()> {
@@ -151,6 +184,7 @@ impl ArmChecker {
             config,
             pairs: Vec::new(),
             rates,
+            id: 0,
         };
         me.update_pairs();
         Ok(me)
@@ -164,6 +198,7 @@ impl ArmChecker {
     }
 
     fn update_pairs(&mut self) {
+        self.id = NEXT_CHECKER_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let act = self.model.active_links();
         self.pairs.clear();
         for (i, &a) in act.iter().enumerate() {
@@ -239,6 +274,7 @@ impl ArmChecker {
             q: vec![0.0; self.robot.dof()],
             values: Vec::new(),
             stack: Vec::new(),
+            end: EndState::default(),
         }
     }
 
@@ -445,12 +481,17 @@ impl ArmChecker {
     }
 
     /// Evaluates the constraint clearances at `q(s)` into the value arena; returns its index or
-    /// `None` when the state is invalid.
+    /// `None` when the state is invalid. The state certifies at most `span` of the segment on
+    /// either side, so a link whose clearance lower bound already covers `rates[l] * span` keeps
+    /// that bound instead of its exact distance.
+    #[allow(clippy::too_many_arguments)]
     fn eval_state(
         &self,
         q0: &[f64],
         q1: &[f64],
         s: f64,
+        span: f64,
+        rates: &[f64],
         spheres: &[Sphere],
         scratch: &mut Scratch,
     ) -> Result<Option<usize>> {
@@ -467,8 +508,13 @@ impl ArmChecker {
         };
         scratch.values.resize(base + nl + np, f64::INFINITY);
         let (poses, values) = (&scratch.poses, &mut scratch.values);
-        self.model
-            .per_link_min_unchecked(poses, spheres, &mut values[base..base + nl]);
+        let margin = self.config.margin_m;
+        self.model.per_link_min_unchecked(
+            poses,
+            spheres,
+            |l| rates[l] * span + margin,
+            &mut values[base..base + nl],
+        );
         let mut ok = true;
         for v in &mut values[base..base + nl] {
             *v -= self.config.margin_m;
@@ -492,7 +538,9 @@ impl ArmChecker {
     /// point of the arm can come within `margin_m` of a sphere (nor, when enabled, two checked
     /// links within `self_margin_m` of each other) anywhere on the segment, using the clearance at
     /// checked states and the displacement bound documented on [`ArmChecker`]. Both end states
-    /// are checked. Returns [`MotionStatus::Undecided`] after `max_certified_states` states.
+    /// are checked, except a start state that is the end state of the last motion accepted with
+    /// this `scratch` (same checker and spheres): its clearances are reused (a tree grown in
+    /// steps). Returns [`MotionStatus::Undecided`] after `max_certified_states` states.
     pub fn check_motion_certified(
         &self,
         q0: &[f64],
@@ -533,13 +581,22 @@ impl ArmChecker {
             certified_fraction: certified,
             states_checked: states,
         };
-        let Some(i0) = self.eval_state(q0, q1, 0.0, spheres, scratch)? else {
-            return Ok(invalid(0.0, 0.0, 1));
+        let mut states = 0;
+        let i0 = if scratch.end.matches(self.id, q0, spheres) {
+            let base = scratch.values.len();
+            scratch.values.extend_from_slice(&scratch.end.values);
+            base
+        } else {
+            states += 1;
+            let Some(i0) = self.eval_state(q0, q1, 0.0, 1.0, rates, spheres, scratch)? else {
+                return Ok(invalid(0.0, 0.0, states));
+            };
+            i0
         };
-        let Some(i1) = self.eval_state(q0, q1, 1.0, spheres, scratch)? else {
-            return Ok(invalid(1.0, 0.0, 2));
+        states += 1;
+        let Some(i1) = self.eval_state(q0, q1, 1.0, 1.0, rates, spheres, scratch)? else {
+            return Ok(invalid(1.0, 0.0, states));
         };
-        let mut states = 2;
         let mut certified = 0.0;
         scratch.stack.push((0.0, i0, 1.0, i1));
         let np = if self.config.self_collision {
@@ -570,13 +627,16 @@ impl ArmChecker {
             }
             let sm = 0.5 * (sa + sb);
             states += 1;
-            let Some(im) = self.eval_state(q0, q1, sm, spheres, scratch)? else {
+            let Some(im) = self.eval_state(q0, q1, sm, 0.5 * ds, rates, spheres, scratch)? else {
                 return Ok(invalid(sm, certified, states));
             };
             // Left half popped first, so the certified prefix grows from s = 0.
             scratch.stack.push((sm, im, sb, ib));
             scratch.stack.push((sa, ia, sm, im));
         }
+        scratch
+            .end
+            .set(self.id, q1, spheres, &scratch.values[i1..i1 + nl + np]);
         Ok(MotionCheck {
             status: MotionStatus::Valid,
             collision_fraction: None,

@@ -440,19 +440,35 @@ impl RobotCollisionModel {
     }
 
     /// Minimum signed distance of each link to any of `spheres` (m), for links in robot order.
+    ///
+    /// A link whose bounding sphere is at least `enough[l]` from every sphere gets that lower
+    /// bound instead of its exact distance (a certified motion check needs no more).
     pub(crate) fn per_link_min_unchecked(
         &self,
         poses: &[Isometry3<f64>],
         spheres: &[Sphere],
+        enough: impl Fn(usize) -> f64,
         out: &mut [f64],
     ) {
         for (l, link) in self.links.iter().enumerate() {
             let mut best = f64::INFINITY;
             if !link.shapes.is_empty() {
-                for s in spheres {
-                    let p = poses[l].inverse_transform_point(&s.center_m);
-                    best = best.min(link.signed_distance_to_point(&p) - s.radius_m);
-                }
+                let center = poses[l] * link.bounding_center_m;
+                let lb = spheres
+                    .iter()
+                    .map(|s| (center - s.center_m).norm() - link.bounding_radius_m - s.radius_m)
+                    .fold(f64::INFINITY, f64::min);
+                best = if lb >= enough(l) {
+                    lb
+                } else {
+                    spheres
+                        .iter()
+                        .map(|s| {
+                            let p = poses[l].inverse_transform_point(&s.center_m);
+                            link.signed_distance_to_point(&p) - s.radius_m
+                        })
+                        .fold(f64::INFINITY, f64::min)
+                };
             }
             out[l] = best;
         }

@@ -102,6 +102,66 @@ fn certified_check_accepts_free_motion_and_is_sound_against_dense_sampling() {
     assert_eq!(n_undecided, 0);
 }
 
+/// A chain of motions, each starting where the last accepted one ended (a tree grown in steps):
+/// reusing the end state's clearances changes no verdict, saves one state per accepted link of
+/// the chain, and never applies across a change of spheres.
+#[test]
+fn chained_motions_reuse_the_end_state_and_keep_their_verdicts() {
+    let checker = ArmChecker::kuka_iiwa();
+    let spheres = [
+        Sphere::new(Point3::new(0.5, 0.3, 0.6), 0.1),
+        Sphere::new(Point3::new(-0.4, -0.4, 0.9), 0.12),
+    ];
+    let mut chained = checker.scratch();
+    let mut q0: Vec<f64> = vec![0.3, 0.4, -0.2, -0.9, 0.1, 0.5, 0.0];
+    let (mut reused, mut accepted) = (0, 0);
+    for k in 0..60 {
+        let a = k as f64 * 0.61;
+        let q1: Vec<f64> = q0
+            .iter()
+            .enumerate()
+            .map(|(j, v)| (v + 0.4 * (a + 1.7 * j as f64).sin()).clamp(-2.0, 2.0))
+            .collect();
+        let mut fresh = checker.scratch();
+        let want = checker
+            .check_motion_certified(&q0, &q1, &spheres, &mut fresh)
+            .unwrap();
+        let got = checker
+            .check_motion_certified(&q0, &q1, &spheres, &mut chained)
+            .unwrap();
+        assert_eq!(got.status, want.status, "motion {k}");
+        assert!(got.states_checked <= want.states_checked, "motion {k}");
+        if got.states_checked < want.states_checked {
+            reused += 1;
+        }
+        if got.is_valid() {
+            accepted += 1;
+            // chained from here on; a rejected motion leaves the tree where it was
+            q0 = q1;
+        }
+    }
+    assert!(
+        accepted > 10 && reused + 1 >= accepted,
+        "{accepted} accepted, {reused} reused"
+    );
+
+    // Other spheres: the start is evaluated again (a sphere now covers it: invalid at s = 0).
+    let q1 = vec![0.0; 7];
+    let mut q_end = q0.clone();
+    q_end[0] += 0.01;
+    let ok = checker
+        .check_motion_certified(&q0, &q_end, &[], &mut chained)
+        .unwrap();
+    assert!(ok.is_valid());
+    let poses = checker.robot().fk_vec(&q_end).unwrap();
+    let on_arm = Sphere::new(poses[4] * Point3::origin(), 0.05);
+    let blocked = checker
+        .check_motion_certified(&q_end, &q1, &[on_arm], &mut chained)
+        .unwrap();
+    assert_eq!(blocked.status, MotionStatus::Invalid);
+    assert_eq!(blocked.collision_fraction, Some(0.0));
+}
+
 #[test]
 fn displacement_bound_dominates_actual_motion() {
     let checker = ArmChecker::kuka_iiwa();

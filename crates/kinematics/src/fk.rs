@@ -38,7 +38,7 @@ impl Robot {
                     offset,
                 } => {
                     // q * (cos(a/2), 0, 0, sin(a/2)), written out.
-                    let (s, c) = (0.5 * (multiplier * q[var] + offset)).sin_cos();
+                    let (s, c) = crate::trig::sin_cos(0.5 * (multiplier * q[var] + offset));
                     let p = world_from_joint.rotation.quaternion();
                     let r = nalgebra::Quaternion::new(
                         p.w * c - p.k * s,
@@ -58,7 +58,7 @@ impl Robot {
                     offset,
                 } => {
                     let angle = multiplier * q[var] + offset;
-                    let (s, c) = (0.5 * angle).sin_cos();
+                    let (s, c) = crate::trig::sin_cos(0.5 * angle);
                     let r = UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
                         c,
                         axis.x * s,

@@ -25,6 +25,7 @@ mod ik;
 mod jacobian;
 mod limits;
 mod robot;
+mod trig;
 
 pub use error::{KinematicsError, Result};
 pub use ik::{IkConfig, IkSolution, IkTarget};

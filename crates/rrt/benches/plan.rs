@@ -3,8 +3,9 @@
 //!
 //! - (a) end to end, as a user would assemble each today: ours (`RrtConnect` with our collision
 //!   check, edges validated by rrt's `ClearanceMotionValidator` on the arm's clearance, or by the
-//!   collision crate's per-link certified check) against the `rrt` crate (openrr) with `k` FK and
-//!   parry capsule/cylinder-vs-ball queries on the same primitives URDF;
+//!   collision crate's per-link certified check, with 4 rad steps that advance to the certified
+//!   prefix of a rejected edge) against the `rrt` crate (openrr) with `k` FK and parry
+//!   capsule/cylinder-vs-ball queries on the same primitives URDF;
 //! - (b) planner against planner, both given our collision check (the `rrt` crate validates vertices
 //!   only, as it does).
 //!
@@ -12,7 +13,8 @@
 //! the reported time is the mean per plan: a few seeds of the hardest problem (16) take thousands
 //! of iterations, so compare the medians of the summary too. Before measuring, a summary with the median and p95 per
 //! plan, checks per plan, solved counts, dense re-check failures (0.01 rad) and the share of time
-//! spent in collision checking is printed to stderr.
+//! spent in collision checking is printed to stderr (`PLAN_SEEDS`, `PLAN_VERBOSE=1` for one line
+//! per plan; `PLAN_RANGE`, `PLAN_ADVANCE`, `PLAN_MAX_STATES` change the per-link variant).
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -41,6 +43,14 @@ const PEER_MAX_TRY: usize = 20_000;
 /// Our motion validators give up on an edge (invalid) after this many states: an edge that
 /// grazes a sphere costs thousands of states to certify, and the planner does better elsewhere.
 const MAX_MOTION_STATES: usize = 1000;
+
+/// `PLAN_RANGE` / `PLAN_MAX_STATES` from the environment (to explore), else the defaults.
+fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name)
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}
 
 /// The peer's collision check: `k` FK of the primitives URDF plus parry distance queries.
 struct PeerChecker {
@@ -165,7 +175,10 @@ fn peer_plan(
 /// Ours: planner, certified motion validator and checker, built once per problem set.
 struct Ours {
     space: JointSpace,
+    /// Range 1 rad, for rrt's clearance validator (it reports no valid prefix).
     planner: RrtConnect,
+    /// Range 4 rad, advancing to the certified prefix of a rejected edge (per-link edges).
+    planner_long: RrtConnect,
     motion: ClearanceMotionValidator,
     checkers: Vec<ArmValidity>,
     /// The collision crate's per-link certified motion check, one per problem.
@@ -188,13 +201,27 @@ impl Ours {
                 ..PlannerConfig::default()
             })
             .expect("config"),
+            planner_long: RrtConnect::new(PlannerConfig {
+                range: env_or("PLAN_RANGE", 4.0),
+                advance_to_last_valid: env_or("PLAN_ADVANCE", true),
+                max_time_s: 10.0,
+                max_iterations: 1_000_000,
+                ..PlannerConfig::default()
+            })
+            .expect("config"),
             motion: ClearanceMotionValidator::new(rates, 1e-4)
                 .expect("rates")
-                .with_max_states(MAX_MOTION_STATES),
+                .with_max_states(env_or("PLAN_MAX_STATES", MAX_MOTION_STATES)),
             checkers,
             arm_motions: problems
                 .iter()
-                .map(|p| ArmMotion::new(robot.clone(), &p.spheres, MAX_MOTION_STATES))
+                .map(|p| {
+                    ArmMotion::new(
+                        robot.clone(),
+                        &p.spheres,
+                        env_or("PLAN_MAX_STATES", MAX_MOTION_STATES),
+                    )
+                })
                 .collect(),
         }
     }
@@ -216,7 +243,7 @@ impl Ours {
     /// As [`Ours::plan`], edges validated by the collision crate's per-link certified check.
     fn plan_arm(&mut self, i: usize, p: &Problem, seed: u64) -> Option<veer_rrt::Solution> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        self.planner
+        self.planner_long
             .solve(
                 &self.space,
                 &mut self.checkers[i],
@@ -243,6 +270,8 @@ fn summary(robot: &Robot, problems: &[Problem], ours: &mut Ours, peers: &[PeerCh
         .and_then(|s| s.parse().ok())
         .unwrap_or(5);
     let n = problems.len() as u64 * seeds;
+    // one line per plan of ours (`PLAN_VERBOSE=1`)
+    let verbose = std::env::var_os("PLAN_VERBOSE").is_some();
     // per-check cost of each collision check, on random configurations
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let qs: Vec<Vec<f64>> = (0..2000)
@@ -276,10 +305,11 @@ fn summary(robot: &Robot, problems: &[Problem], ours: &mut Ours, peers: &[PeerCh
         let mean_t = times.iter().sum::<f64>() / times.len() as f64;
         let mean_c = checks.iter().sum::<f64>() / checks.len() as f64;
         eprintln!(
-            "{name:<34} solved {solved}/{n}, unsafe on dense re-check {unsafe_paths}, median {:.1} us, p95 {:.1} us, \
+            "{name:<34} solved {solved}/{n}, unsafe on dense re-check {unsafe_paths}, median {:.1} us, p95 {:.1} us, mean {:.0} us, \
              median checks/plan {:.0}, collision-check share {:.0} %",
             1e6 * percentile(times, 0.5),
             1e6 * percentile(times, 0.95),
+            1e6 * mean_t,
             percentile(checks, 0.5),
             100.0 * (mean_c * check_s / mean_t).min(1.0),
         );
@@ -305,6 +335,19 @@ fn summary(robot: &Robot, problems: &[Problem], ours: &mut Ours, peers: &[PeerCh
                     // the per-link validator's states are not seen by the planner's counter
                     let states = ours.arm_motions[i].states - before;
                     checks.push((sol.stats.validity_checks + states) as f64);
+                    if verbose {
+                        eprintln!(
+                            "  {label} problem {i:>2} seed {s}: {:.1} us, {} iterations, trees {}+{}, \
+                             {} motion checks, {} states, {} validity checks",
+                            1e6 * times.last().copied().unwrap_or(0.0),
+                            sol.stats.iterations,
+                            sol.stats.start_tree_size,
+                            sol.stats.goal_tree_size,
+                            sol.stats.motion_checks,
+                            states,
+                            sol.stats.validity_checks
+                        );
+                    }
                     let mut ind = IiwaChecker::new(robot.clone(), p.spheres.clone());
                     bad += dense_check(&mut ind, &sol.path.to_vecs(), 0.01).is_some() as u64;
                 }

@@ -13,7 +13,9 @@ mod validity;
 pub use error::{Budget, Error, Result, StateIssue};
 pub use nn::{AutoNearest, KdTree, LinearScan, NearestNeighbors};
 pub use path::{Path, ShortcutConfig, ShortcutStats, resample, shortcut};
-pub use planner::{NearestNeighborKind, PlannerConfig, Rrt, RrtConnect, Solution, SolveStatus};
+pub use planner::{
+    MIN_ADVANCE, NearestNeighborKind, PlannerConfig, Rrt, RrtConnect, Solution, SolveStatus,
+};
 pub use space::{ConfigurationSpace, JointSpace};
 pub use spacetime::{SpaceTimeConfig, SpaceTimeRrt, SpaceTimeSolution, TimedValidityChecker};
 pub use stats::PlannerStats;

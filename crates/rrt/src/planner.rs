@@ -9,7 +9,7 @@ use crate::nn::{AutoNearest, KdTree, LinearScan, NearestNeighbors};
 use crate::path::Path;
 use crate::space::ConfigurationSpace;
 use crate::stats::PlannerStats;
-use crate::validity::{Counting, MotionValidator, StateValidityChecker};
+use crate::validity::{Counting, LastValid, MotionValidator, StateValidityChecker};
 
 /// Which nearest-neighbour structure the trees use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -41,6 +41,11 @@ pub struct PlannerConfig {
     pub max_time_s: f64,
     /// Nearest-neighbour structure. Default [`NearestNeighborKind::Auto`].
     pub nearest: NearestNeighborKind,
+    /// When an edge is rejected, advance the tree to the last valid state the motion validator
+    /// reports ([`MotionValidator::check_motion_last_valid`]) if that is at least
+    /// [`MIN_ADVANCE`] of the edge. Pays off with long `range`s and a validator that reports a
+    /// certified prefix at no extra cost (the collision crate's certified check). Default false.
+    pub advance_to_last_valid: bool,
 }
 
 impl Default for PlannerConfig {
@@ -51,6 +56,7 @@ impl Default for PlannerConfig {
             max_iterations: 100_000,
             max_time_s: 10.0,
             nearest: NearestNeighborKind::Auto,
+            advance_to_last_valid: false,
         }
     }
 }
@@ -267,7 +273,9 @@ impl<V: StateValidityChecker + ?Sized> Query<'_, V> {
 }
 
 /// Grows `tree` from vertex `near` (at distance `dist` from `target`) by at most `range` towards
-/// `target`, validating the edge.
+/// `target`, validating the edge. With `advance`, when the edge is not valid as a whole but the
+/// motion validator reports a valid prefix of at least [`MIN_ADVANCE`] of it, the tree advances to
+/// the last valid state (the edge to it is validated). `scratch` holds two states.
 #[allow(clippy::too_many_arguments)]
 fn extend_from<S, V, M>(
     tree: &mut Tree,
@@ -278,6 +286,7 @@ fn extend_from<S, V, M>(
     dist: f64,
     target: &[f64],
     range: f64,
+    advance: bool,
     scratch: &mut [f64],
 ) -> Extend
 where
@@ -290,23 +299,39 @@ where
     }
     let reached = dist <= range;
     let near_state = tree.state(near);
+    let (step, last_valid) = scratch.split_at_mut(space.dimension());
     let new: &[f64] = if reached {
         target
     } else {
-        space.interpolate(near_state, target, range / dist, scratch);
-        scratch
+        space.interpolate(near_state, target, range / dist, step);
+        step
     };
     q.motion_checks += 1;
-    if !motion.check_motion(space, &mut q.checker, near_state, new) {
-        return Extend::Trapped;
-    }
-    let i = tree.add(space, new, Some(near));
-    if reached {
-        Extend::Reached(i)
+    let lv = if advance {
+        motion.check_motion_last_valid(space, &mut q.checker, near_state, new, last_valid)
     } else {
-        Extend::Advanced(i)
+        let valid = motion.check_motion(space, &mut q.checker, near_state, new);
+        LastValid {
+            valid,
+            fraction: 0.0,
+        }
+    };
+    if lv.valid {
+        let i = tree.add(space, new, Some(near));
+        return if reached {
+            Extend::Reached(i)
+        } else {
+            Extend::Advanced(i)
+        };
     }
+    if lv.fraction >= MIN_ADVANCE {
+        return Extend::Advanced(tree.add(space, last_valid, Some(near)));
+    }
+    Extend::Trapped
 }
+
+/// Smallest valid prefix of a rejected edge, as a fraction of it, that the tree advances to.
+pub const MIN_ADVANCE: f64 = 0.05;
 
 /// RRT with goal bias (LaValle 1998): one tree from the start; each iteration samples the goal with
 /// probability `goal_bias` (else a uniform state), extends the nearest vertex by at most `range`
@@ -377,7 +402,7 @@ impl Rrt {
         })?;
         let range = self.config.range;
         self.sample.resize(d, 0.0);
-        self.scratch.resize(d, 0.0);
+        self.scratch.resize(2 * d, 0.0);
         self.tree.reset(d);
         let tree = &mut self.tree;
         tree.add(space, start, None);
@@ -414,6 +439,7 @@ impl Rrt {
                 dist,
                 target,
                 range,
+                self.config.advance_to_last_valid,
                 &mut self.scratch,
             ) {
                 Extend::Trapped => continue,
@@ -526,7 +552,7 @@ impl RrtConnect {
         let range = self.config.range;
         self.sample.resize(d, 0.0);
         self.target.resize(d, 0.0);
-        self.scratch.resize(d, 0.0);
+        self.scratch.resize(2 * d, 0.0);
         self.start_tree.reset(d);
         self.goal_tree.reset(d);
         self.start_tree.add(space, start, None);
@@ -557,6 +583,7 @@ impl RrtConnect {
                 dist,
                 &self.sample,
                 range,
+                self.config.advance_to_last_valid,
                 &mut self.scratch,
             ) {
                 Extend::Trapped => {
@@ -578,6 +605,7 @@ impl RrtConnect {
                     dist,
                     &self.target,
                     range,
+                    self.config.advance_to_last_valid,
                     &mut self.scratch,
                 ) {
                     Extend::Trapped => break None,

@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{ArmValidity, IiwaChecker, dense_check, load_problems};
+use common::{ArmMotion, ArmValidity, IiwaChecker, dense_check, load_problems};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use veer_kinematics::Robot;
@@ -114,6 +114,45 @@ fn every_problem_is_solved_and_every_path_is_collision_free() {
             "{planner}: median validity checks per plan {}",
             checks[checks.len() / 2]
         );
+    }
+}
+
+/// The bench's fastest assembly: long steps (4 rad), edges by the collision crate's per-link
+/// certified check, and trees that advance to the certified prefix of a rejected edge.
+#[test]
+fn long_steps_that_advance_to_the_last_valid_state_solve_every_problem_safely() {
+    let set = load_problems();
+    let robot = Robot::kuka_iiwa();
+    let space = space(&robot);
+    let cfg = PlannerConfig {
+        range: 4.0,
+        advance_to_last_valid: true,
+        ..config()
+    };
+    for p in &set.problems {
+        let mut checker = ArmValidity::new(robot.clone(), &p.spheres);
+        let mut motion = ArmMotion::new(robot.clone(), &p.spheres, 1000);
+        let mut independent = IiwaChecker::new(robot.clone(), p.spheres.clone());
+        for seed in 0..2 {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let sol = RrtConnect::new(cfg.clone())
+                .unwrap()
+                .solve(
+                    &space,
+                    &mut checker,
+                    &mut motion,
+                    &p.start,
+                    &p.goal,
+                    &mut rng,
+                )
+                .unwrap_or_else(|e| panic!("{}: {e}", p.name));
+            let path = sol.path.to_vecs();
+            assert_eq!(path.first().unwrap(), &p.start);
+            assert_eq!(path.last().unwrap(), &p.goal);
+            if let Some(bad) = dense_check(&mut independent, &path, 0.01) {
+                panic!("{} seed {seed}: path collides at {bad:?}", p.name);
+            }
+        }
     }
 }
 

@@ -389,4 +389,32 @@ impl<S: veer_rrt::ConfigurationSpace + ?Sized> veer_rrt::MotionValidator<S> for 
             Err(_) => false,
         }
     }
+
+    /// The certified prefix of a rejected motion is free: its end is the last valid state.
+    fn check_motion_last_valid<V: StateValidityChecker + ?Sized>(
+        &mut self,
+        _space: &S,
+        _checker: &mut V,
+        from: &[f64],
+        to: &[f64],
+        last_valid: &mut [f64],
+    ) -> veer_rrt::LastValid {
+        let a = &mut self.arm;
+        let (valid, fraction) =
+            match a
+                .checker
+                .check_motion_certified(from, to, &a.spheres, &mut a.scratch)
+            {
+                Ok(m) => {
+                    self.states += m.states_checked as u64;
+                    (m.is_valid(), m.certified_fraction)
+                }
+                Err(_) => (false, 0.0),
+            };
+        // the collision crate's interpolation, so the state is the one it certified
+        for ((o, a), b) in last_valid.iter_mut().zip(from).zip(to) {
+            *o = a + (b - a) * fraction;
+        }
+        veer_rrt::LastValid { valid, fraction }
+    }
 }
