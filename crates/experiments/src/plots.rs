@@ -137,6 +137,7 @@ where
     let mut chart = ChartBuilder::on(root)
         .caption(title, (FONT_NAME, 26))
         .margin(15)
+        .margin_right(45)
         .x_label_area_size(45)
         .y_label_area_size(80)
         .build_cartesian_2d(x0..x1, y0..y1)?;
