@@ -367,6 +367,21 @@ impl ArmMotion {
             states: 0,
         }
     }
+
+    /// The collision crate's certified check, counted: (valid, certified fraction).
+    fn certify(&mut self, from: &[f64], to: &[f64]) -> (bool, f64) {
+        let a = &mut self.arm;
+        match a
+            .checker
+            .check_motion_certified(from, to, &a.spheres, &mut a.scratch)
+        {
+            Ok(m) => {
+                self.states += m.states_checked as u64;
+                (m.is_valid(), m.certified_fraction)
+            }
+            Err(_) => (false, 0.0),
+        }
+    }
 }
 
 impl<S: veer_rrt::ConfigurationSpace + ?Sized> veer_rrt::MotionValidator<S> for ArmMotion {
@@ -377,17 +392,7 @@ impl<S: veer_rrt::ConfigurationSpace + ?Sized> veer_rrt::MotionValidator<S> for 
         from: &[f64],
         to: &[f64],
     ) -> bool {
-        let a = &mut self.arm;
-        match a
-            .checker
-            .check_motion_certified(from, to, &a.spheres, &mut a.scratch)
-        {
-            Ok(m) => {
-                self.states += m.states_checked as u64;
-                m.status == veer_collision::MotionStatus::Valid
-            }
-            Err(_) => false,
-        }
+        self.certify(from, to).0
     }
 
     /// The certified prefix of a rejected motion is free: its end is the last valid state.
@@ -399,18 +404,7 @@ impl<S: veer_rrt::ConfigurationSpace + ?Sized> veer_rrt::MotionValidator<S> for 
         to: &[f64],
         last_valid: &mut [f64],
     ) -> veer_rrt::LastValid {
-        let a = &mut self.arm;
-        let (valid, fraction) =
-            match a
-                .checker
-                .check_motion_certified(from, to, &a.spheres, &mut a.scratch)
-            {
-                Ok(m) => {
-                    self.states += m.states_checked as u64;
-                    (m.is_valid(), m.certified_fraction)
-                }
-                Err(_) => (false, 0.0),
-            };
+        let (valid, fraction) = self.certify(from, to);
         // the collision crate's interpolation, so the state is the one it certified
         for ((o, a), b) in last_valid.iter_mut().zip(from).zip(to) {
             *o = a + (b - a) * fraction;
