@@ -14,7 +14,8 @@
 //! of iterations, so compare the medians of the summary too. Before measuring, a summary with the median and p95 per
 //! plan, checks per plan, solved counts, dense re-check failures (0.01 rad) and the share of time
 //! spent in collision checking is printed to stderr (`PLAN_SEEDS`, `PLAN_VERBOSE=1` for one line
-//! per plan; `PLAN_RANGE`, `PLAN_ADVANCE`, `PLAN_MAX_STATES` change the per-link variant).
+//! per plan; `PLAN_PROBLEM=i` plans problem `i` only; `PLAN_RANGE`, `PLAN_ADVANCE`,
+//! `PLAN_MAX_STATES` change the per-link variant).
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -269,9 +270,18 @@ fn summary(robot: &Robot, problems: &[Problem], ours: &mut Ours, peers: &[PeerCh
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(5);
-    let n = problems.len() as u64 * seeds;
     // one line per plan of ours (`PLAN_VERBOSE=1`)
     let verbose = std::env::var_os("PLAN_VERBOSE").is_some();
+    // only this problem (`PLAN_PROBLEM=i`, to study one)
+    let only: Option<usize> = std::env::var("PLAN_PROBLEM")
+        .ok()
+        .and_then(|s| s.parse().ok());
+    let skip = |i: usize| only.is_some_and(|o| o != i);
+    let n = if only.is_some() {
+        1
+    } else {
+        problems.len() as u64
+    } * seeds;
     // per-check cost of each collision check, on random configurations
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let qs: Vec<Vec<f64>> = (0..2000)
@@ -322,6 +332,9 @@ fn summary(robot: &Robot, problems: &[Problem], ours: &mut Ours, peers: &[PeerCh
         let (mut times, mut checks, mut solved, mut bad) = (Vec::new(), Vec::new(), 0, 0);
         for s in 0..seeds {
             for (i, p) in problems.iter().enumerate() {
+                if skip(i) {
+                    continue;
+                }
                 let before = ours.arm_motions[i].states;
                 let t = Instant::now();
                 let sol = if per_link {
@@ -363,6 +376,9 @@ fn summary(robot: &Robot, problems: &[Problem], ours: &mut Ours, peers: &[PeerCh
         let (mut times, mut checks, mut solved, mut bad) = (Vec::new(), Vec::new(), 0, 0);
         for s in 0..seeds {
             for (i, p) in problems.iter().enumerate() {
+                if skip(i) {
+                    continue;
+                }
                 let count = Cell::new(0u64);
                 let t = Instant::now();
                 let path = if use_ours {

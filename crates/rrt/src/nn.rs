@@ -72,15 +72,15 @@ impl NearestNeighbors for LinearScan {
     ) -> Option<(usize, f64)> {
         let d = query.len();
         let mut best = None;
-        let mut best_d = f64::INFINITY;
+        let mut best_sq = f64::INFINITY;
         for (i, s) in states[..self.len * d].chunks_exact(d).enumerate() {
-            let dist = space.distance(query, s);
-            if dist < best_d {
-                best_d = dist;
+            let dist_sq = space.distance_squared(query, s);
+            if dist_sq < best_sq {
+                best_sq = dist_sq;
                 best = Some(i);
             }
         }
-        best.map(|i| (i, best_d))
+        best.map(|i| (i, space.distance(query, &states[i * d..(i + 1) * d])))
     }
 }
 
@@ -99,13 +99,20 @@ struct KdNode {
 /// rebuilt balanced (median split on the axis of widest spread), so insertion is amortised
 /// `O(log n)`. The search prunes with [`ConfigurationSpace::axis_gap`], so it is exact for any space
 /// whose `axis_gap` is a valid lower bound (wrapping axes included), and degrades to a full scan,
-/// still exact, for a space that keeps the default.
+/// still exact, for a space that keeps the default. Where the space's gaps add in squares
+/// ([`ConfigurationSpace::axis_gaps_add_in_squares`], as in a Euclidean joint space), a cell's
+/// bound sums the gaps along every axis split so far, which prunes far more in several dimensions.
 #[derive(Debug, Clone, Default)]
 pub struct KdTree {
     nodes: Vec<KdNode>,
     root: u32,
     next_rebuild: usize,
     stack: Vec<(u32, f64)>,
+    /// Per stack entry, the query's gap to the entry's cell along each axis (`d` values each),
+    /// for spaces whose axis gaps add in squares.
+    gaps: Vec<f64>,
+    /// The popped entry's gaps.
+    cur: Vec<f64>,
     order: Vec<u32>,
 }
 
@@ -133,6 +140,19 @@ impl KdTree {
             stack.push((node.right, depth + 1));
         }
         max
+    }
+
+    /// Writes the gaps of the entry about to be pushed: the popped entry's, with axis `a` set to
+    /// a new gap where given.
+    fn push_gaps(&mut self, d: usize, set: Option<(usize, f64)>) {
+        let k = self.stack.len() * d;
+        if self.gaps.len() < k + d {
+            self.gaps.resize(k + d, 0.0);
+        }
+        self.gaps[k..k + d].copy_from_slice(&self.cur);
+        if let Some((a, g)) = set {
+            self.gaps[k + a] = g;
+        }
     }
 
     fn rebuild<S: ConfigurationSpace + ?Sized>(&mut self, space: &S, states: &[f64]) {
@@ -248,20 +268,30 @@ impl NearestNeighbors for KdTree {
         let lower = space.lower_bounds();
         let upper = space.upper_bounds();
         let mut best = self.root as usize;
-        let mut best_d = f64::INFINITY;
         let mut best_sq = f64::INFINITY;
+        // With gaps that add in squares, an entry's bound is the sum over axes of its cell's
+        // squared gaps (Arya and Mount's incremental distance); else the largest one.
+        let additive = space.axis_gaps_add_in_squares();
         self.stack.clear();
         self.stack.push((self.root, 0.0));
+        if additive {
+            self.gaps.clear();
+            self.gaps.resize(d, 0.0);
+        }
         while let Some((n, lb_sq)) = self.stack.pop() {
             if lb_sq >= best_sq {
                 continue;
             }
+            if additive {
+                let k = self.stack.len() * d;
+                self.cur.clear();
+                self.cur.extend_from_slice(&self.gaps[k..k + d]);
+            }
             let i = n as usize;
             let s = &states[i * d..(i + 1) * d];
-            let dist = space.distance(query, s);
-            if dist < best_d {
-                best_d = dist;
-                best_sq = dist * dist;
+            let dist_sq = space.distance_squared(query, s);
+            if dist_sq < best_sq {
+                best_sq = dist_sq;
                 best = i;
             }
             let node = self.nodes[i];
@@ -275,16 +305,33 @@ impl NearestNeighbors for KdTree {
             };
             if far != NONE {
                 let g = space.axis_gap(a, x, far_lo, far_hi);
-                let far_lb = lb_sq.max(g * g);
-                if far_lb < best_sq {
-                    self.stack.push((far, far_lb));
+                if additive {
+                    // The far cell lies inside the popped one: its gap is at least the old one.
+                    let old = self.cur[a];
+                    let new = old.max(g);
+                    let far_lb = lb_sq + (new * new - old * old);
+                    if far_lb < best_sq {
+                        self.push_gaps(d, Some((a, new)));
+                        self.stack.push((far, far_lb));
+                    }
+                } else {
+                    let far_lb = lb_sq.max(g * g);
+                    if far_lb < best_sq {
+                        self.stack.push((far, far_lb));
+                    }
                 }
             }
             if near != NONE {
+                if additive {
+                    self.push_gaps(d, None);
+                }
                 self.stack.push((near, lb_sq));
             }
         }
-        Some((best, best_d))
+        Some((
+            best,
+            space.distance(query, &states[best * d..(best + 1) * d]),
+        ))
     }
 }
 

@@ -30,6 +30,14 @@ pub trait ConfigurationSpace {
     /// Distance between two states, in the space's units (radians for a joint space).
     fn distance(&self, a: &[f64], b: &[f64]) -> f64;
 
+    /// The squared distance, for comparisons (nearest neighbours rank by it). The default squares
+    /// [`ConfigurationSpace::distance`]; a space whose distance is a square root returns the
+    /// radicand and saves the root.
+    fn distance_squared(&self, a: &[f64], b: &[f64]) -> f64 {
+        let d = self.distance(a, b);
+        d * d
+    }
+
     /// Writes the state a fraction `t` in `[0, 1]` of the way from `from` to `to` into `out`.
     fn interpolate(&self, from: &[f64], to: &[f64], t: f64, out: &mut [f64]);
 
@@ -55,6 +63,14 @@ pub trait ConfigurationSpace {
     fn axis_gap(&self, axis: usize, x: f64, lo: f64, hi: f64) -> f64 {
         let _ = (axis, x, lo, hi);
         0.0
+    }
+
+    /// Whether gaps along different axes add in squares: `distance(x, y)² ≥ Σ_axis g_axis²` for
+    /// any per-axis gaps `g_axis` that [`ConfigurationSpace::axis_gap`] gives between `x` and a box
+    /// holding `y` (true of a Euclidean metric over per-axis distances). The kd-tree then bounds a
+    /// cell by all its axes at once. Default `false`, always correct.
+    fn axis_gaps_add_in_squares(&self) -> bool {
+        false
     }
 }
 
@@ -160,6 +176,11 @@ impl ConfigurationSpace for JointSpace {
 
     #[inline]
     fn distance(&self, a: &[f64], b: &[f64]) -> f64 {
+        self.distance_squared(a, b).sqrt()
+    }
+
+    #[inline]
+    fn distance_squared(&self, a: &[f64], b: &[f64]) -> f64 {
         let mut s = 0.0;
         if self.any_wrap {
             for k in 0..a.len() {
@@ -172,7 +193,7 @@ impl ConfigurationSpace for JointSpace {
                 s += d * d;
             }
         }
-        s.sqrt()
+        s
     }
 
     #[inline]
@@ -230,6 +251,11 @@ impl ConfigurationSpace for JointSpace {
         } else {
             x - hi
         }
+    }
+
+    /// The metric is Euclidean over per-axis (wrapped) differences.
+    fn axis_gaps_add_in_squares(&self) -> bool {
+        true
     }
 }
 
