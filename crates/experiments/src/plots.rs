@@ -336,7 +336,9 @@ where
 {
     root.fill(&WHITE)?;
     let root = root.titled(title, (FONT_NAME, 24))?;
-    let cells = root.split_evenly((1, 3));
+    // The legend gets its own strip under the views, so it never hides a path.
+    let (views_area, strip) = root.split_vertically(root.dim_in_pixel().1.saturating_sub(36));
+    let cells = views_area.split_evenly((1, 3));
     let views = [
         (0usize, 1usize, "top view", "x (m)", "y (m)"),
         (0, 2, "front view", "x (m)", "z (m)"),
@@ -370,67 +372,98 @@ where
             .axis_desc_style((FONT_NAME, 14))
             .draw()?;
         let first = &traces[0].1;
-        for (k, o) in first.obstacles_m.iter().enumerate() {
-            let s = chart.draw_series(LineSeries::new(
+        for o in &first.obstacles_m {
+            chart.draw_series(LineSeries::new(
                 o.iter().map(|p| (p[a], p[b])),
-                RGBColor(150, 150, 150).mix(0.7).stroke_width(6),
+                obstacle_style(),
             ))?;
-            if k == 0 {
-                s.label("obstacle paths").legend(|(x, y)| {
-                    PathElement::new(
-                        vec![(x, y), (x + 22, y)],
-                        RGBColor(150, 150, 150).stroke_width(6),
-                    )
-                });
-            }
         }
         if !first.reference_m.is_empty() {
-            chart
-                .draw_series(DashedLineSeries::new(
-                    first.reference_m.iter().map(|p| (p[a], p[b])),
-                    8,
-                    5,
-                    BLACK.stroke_width(2),
-                ))?
-                .label("RRT reference")
-                .legend(|(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 22, y)], BLACK.stroke_width(2))
-                });
+            chart.draw_series(DashedLineSeries::new(
+                first.reference_m.iter().map(|p| (p[a], p[b])),
+                8,
+                5,
+                BLACK.stroke_width(2),
+            ))?;
         }
-        for (i, (label, t)) in traces.iter().enumerate() {
+        for (i, (_, t)) in traces.iter().enumerate() {
             let c = color(i);
-            chart
-                .draw_series(LineSeries::new(
-                    t.ee_m.iter().map(|p| (p[a], p[b])),
-                    c.stroke_width(3),
-                ))?
-                .label(format!("{label} ({:?})", t.outcome).to_lowercase())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(3))
-                });
+            chart.draw_series(LineSeries::new(
+                t.ee_m.iter().map(|p| (p[a], p[b])),
+                c.stroke_width(3),
+            ))?;
             if let Some(p) = t.ee_m.first() {
                 chart.draw_series(std::iter::once(Circle::new((p[a], p[b]), 5, c.filled())))?;
             }
         }
         let tg = first.target_m;
-        chart
-            .draw_series(std::iter::once(Cross::new(
-                (tg[a], tg[b]),
-                8,
-                RED.stroke_width(3),
-            )))?
-            .label("target")
-            .legend(|(x, y)| Cross::new((x + 10, y), 6, RED.stroke_width(3)));
-        if a == 0 && b == 1 {
-            chart
-                .configure_series_labels()
-                .label_font((FONT_NAME, 13))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .draw()?;
-        }
+        chart.draw_series(std::iter::once(Cross::new(
+            (tg[a], tg[b]),
+            8,
+            RED.stroke_width(3),
+        )))?;
     }
+    // Legend strip: one sample and label per entry, left to right.
+    let font = TextStyle::from((FONT_NAME, 14).into_font());
+    let y = 18;
+    let mut x = 60;
+    let mut entry = |strip: &DrawingArea<DB, Shift>,
+                     label: String,
+                     sample: &dyn Fn(i32, i32) -> DrawResult|
+     -> DrawResult {
+        sample(x, y)?;
+        strip.draw(&Text::new(label.clone(), (x + 30, y - 8), font.clone()))?;
+        let (w, _) = strip.estimate_text_size(&label, &font)?;
+        x += 30 + w as i32 + 28;
+        Ok(())
+    };
+    let first = &traces[0].1;
+    if !first.obstacles_m.is_empty() {
+        entry(&strip, "obstacle paths".into(), &|x, y| {
+            strip.draw(&PathElement::new(
+                vec![(x, y), (x + 22, y)],
+                obstacle_style(),
+            ))?;
+            Ok(())
+        })?;
+    }
+    if !first.reference_m.is_empty() {
+        entry(&strip, "RRT reference".into(), &|x, y| {
+            strip.draw(&PathElement::new(
+                vec![(x, y), (x + 8, y)],
+                BLACK.stroke_width(2),
+            ))?;
+            strip.draw(&PathElement::new(
+                vec![(x + 13, y), (x + 22, y)],
+                BLACK.stroke_width(2),
+            ))?;
+            Ok(())
+        })?;
+    }
+    for (i, (label, t)) in traces.iter().enumerate() {
+        let c = color(i);
+        entry(
+            &strip,
+            format!("{label} ({:?})", t.outcome).to_lowercase(),
+            &|x, y| {
+                strip.draw(&PathElement::new(
+                    vec![(x, y), (x + 22, y)],
+                    c.stroke_width(3),
+                ))?;
+                Ok(())
+            },
+        )?;
+    }
+    entry(&strip, "target".into(), &|x, y| {
+        strip.draw(&Cross::new((x + 11, y), 6, RED.stroke_width(3)))?;
+        Ok(())
+    })?;
     Ok(())
+}
+
+/// The obstacles' paths: wide, light grey.
+fn obstacle_style() -> ShapeStyle {
+    RGBColor(150, 150, 150).mix(0.7).stroke_width(6)
 }
 
 /// End-effector paths in three orthographic views, with the target, the reference and the
