@@ -223,22 +223,30 @@ where
             .collect();
         // A pie is drawn in the backend's pixels, not the cell's: offset it by the cell's corner.
         let (x0, y0) = cell.get_base_pixel();
-        let center = (x0 + w as i32 / 2, y0 + h as i32 / 2 + 15);
+        let center = (x0 + w as i32 / 2, y0 + h as i32 / 2);
         let radius = (w.min(h) as f64 * 0.28).max(10.0);
         if keep.len() == 1 {
             // one outcome only: a whole disc (plotters draws a 100% slice as nothing)
-            let local = (w as i32 / 2, h as i32 / 2 + 15);
+            let local = (w as i32 / 2, h as i32 / 2);
             cell.draw(&Circle::new(local, radius as i32, cols[0].filled()))?;
-            cell.draw(&Text::new(
-                labels[0].clone(),
-                (local.0 - 40, local.1 + radius as i32 + 10),
-                (FONT_NAME, 15),
-            ))?;
-            continue;
+        } else {
+            // No labels on the slices (small ones would overlap): the key below names them.
+            let none = vec![String::new(); keep.len()];
+            cell.draw(&Pie::new(&center, &radius, &sizes, &cols, &none))?;
         }
-        let mut pie = Pie::new(&center, &radius, &sizes, &cols, &labels);
-        pie.label_style((FONT_NAME, 15).into_font());
-        cell.draw(&pie)?;
+        // Key: one swatch and label per outcome present, under the pie.
+        let font = TextStyle::from((FONT_NAME, 15).into_font());
+        let y = h as i32 / 2 + radius as i32 + 22;
+        let widths: Vec<i32> = labels
+            .iter()
+            .map(|l| Ok(cell.estimate_text_size(l, &font)?.0 as i32 + 40))
+            .collect::<std::result::Result<_, Box<dyn StdError>>>()?;
+        let mut x = (w as i32 - widths.iter().sum::<i32>()) / 2;
+        for ((label, col), width) in labels.iter().zip(&cols).zip(&widths) {
+            cell.draw(&Rectangle::new([(x, y - 6), (x + 14, y + 6)], col.filled()))?;
+            cell.draw(&Text::new(label.clone(), (x + 20, y - 8), font.clone()))?;
+            x += width;
+        }
     }
     Ok(())
 }
