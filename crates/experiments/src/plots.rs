@@ -416,18 +416,18 @@ where
     let y = 18;
     let mut x = 60;
     let mut entry = |strip: &DrawingArea<DB, Shift>,
-                     label: String,
+                     label: &str,
                      sample: &dyn Fn(i32, i32) -> DrawResult|
      -> DrawResult {
         sample(x, y)?;
-        strip.draw(&Text::new(label.clone(), (x + 30, y - 8), font.clone()))?;
-        let (w, _) = strip.estimate_text_size(&label, &font)?;
+        strip.draw(&Text::new(label, (x + 30, y - 8), font.clone()))?;
+        let (w, _) = strip.estimate_text_size(label, &font)?;
         x += 30 + w as i32 + 28;
         Ok(())
     };
     let first = &traces[0].1;
     if !first.obstacles_m.is_empty() {
-        entry(&strip, "obstacle paths".into(), &|x, y| {
+        entry(&strip, "obstacle paths", &|x, y| {
             strip.draw(&PathElement::new(
                 vec![(x, y), (x + 22, y)],
                 obstacle_style(),
@@ -436,7 +436,7 @@ where
         })?;
     }
     if !first.reference_m.is_empty() {
-        entry(&strip, "RRT reference".into(), &|x, y| {
+        entry(&strip, "RRT reference", &|x, y| {
             strip.draw(&PathElement::new(
                 vec![(x, y), (x + 8, y)],
                 BLACK.stroke_width(2),
@@ -452,7 +452,7 @@ where
         let c = color(i);
         entry(
             &strip,
-            format!("{label} ({:?})", t.outcome).to_lowercase(),
+            &format!("{label} ({:?})", t.outcome).to_lowercase(),
             &|x, y| {
                 strip.draw(&PathElement::new(
                     vec![(x, y), (x + 22, y)],
@@ -462,7 +462,7 @@ where
             },
         )?;
     }
-    entry(&strip, "target".into(), &|x, y| {
+    entry(&strip, "target", &|x, y| {
         strip.draw(&Cross::new((x + 11, y), 6, RED.stroke_width(3)))?;
         Ok(())
     })?;

@@ -305,20 +305,19 @@ impl NearestNeighbors for KdTree {
             };
             if far != NONE {
                 let g = space.axis_gap(a, x, far_lo, far_hi);
-                if additive {
+                let (far_lb, gap) = if additive {
                     // The far cell lies inside the popped one: its gap is at least the old one.
                     let old = self.cur[a];
                     let new = old.max(g);
-                    let far_lb = lb_sq + (new * new - old * old);
-                    if far_lb < best_sq {
-                        self.push_gaps(d, Some((a, new)));
-                        self.stack.push((far, far_lb));
-                    }
+                    (lb_sq + (new * new - old * old), new)
                 } else {
-                    let far_lb = lb_sq.max(g * g);
-                    if far_lb < best_sq {
-                        self.stack.push((far, far_lb));
+                    (lb_sq.max(g * g), g)
+                };
+                if far_lb < best_sq {
+                    if additive {
+                        self.push_gaps(d, Some((a, gap)));
                     }
+                    self.stack.push((far, far_lb));
                 }
             }
             if near != NONE {

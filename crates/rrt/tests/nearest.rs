@@ -4,7 +4,41 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use veer_rrt::{AutoNearest, ConfigurationSpace, JointSpace, KdTree, LinearScan, NearestNeighbors};
 
-fn compare(space: &JointSpace, n: usize, queries: usize, seed: u64, clustered: bool) {
+/// A [`JointSpace`] that keeps the trait's defaults for `distance_squared` and
+/// `axis_gaps_add_in_squares`: the kd-tree then prunes by one axis gap at a time.
+struct OneGapAtATime(JointSpace);
+
+impl ConfigurationSpace for OneGapAtATime {
+    fn dimension(&self) -> usize {
+        self.0.dimension()
+    }
+    fn lower_bounds(&self) -> &[f64] {
+        self.0.lower_bounds()
+    }
+    fn upper_bounds(&self) -> &[f64] {
+        self.0.upper_bounds()
+    }
+    fn sample_uniform(&self, rng: &mut impl Rng, out: &mut [f64]) {
+        self.0.sample_uniform(rng, out)
+    }
+    fn distance(&self, a: &[f64], b: &[f64]) -> f64 {
+        self.0.distance(a, b)
+    }
+    fn interpolate(&self, from: &[f64], to: &[f64], t: f64, out: &mut [f64]) {
+        self.0.interpolate(from, to, t, out)
+    }
+    fn satisfies_bounds(&self, state: &[f64]) -> bool {
+        self.0.satisfies_bounds(state)
+    }
+    fn enforce_bounds(&self, state: &mut [f64]) {
+        self.0.enforce_bounds(state)
+    }
+    fn axis_gap(&self, axis: usize, x: f64, lo: f64, hi: f64) -> f64 {
+        self.0.axis_gap(axis, x, lo, hi)
+    }
+}
+
+fn compare<S: ConfigurationSpace>(space: &S, n: usize, queries: usize, seed: u64, clustered: bool) {
     let d = space.dimension();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut states = Vec::with_capacity(n * d);
@@ -69,6 +103,14 @@ fn kd_tree_matches_linear_scan_with_wrapping_axes() {
         .unwrap();
     compare(&space, 3000, 30, 4, false);
     compare(&space, 2000, 30, 5, true);
+}
+
+#[test]
+fn kd_tree_matches_linear_scan_when_gaps_do_not_add() {
+    let space = OneGapAtATime(JointSpace::cube(7, -3.0, 3.0).unwrap());
+    assert!(!space.axis_gaps_add_in_squares());
+    compare(&space, 2000, 20, 6, false);
+    compare(&space, 2000, 20, 7, true);
 }
 
 #[test]
