@@ -3,7 +3,7 @@
 
 use std::cell::RefCell;
 
-use candle_core::{CpuStorage, InplaceOp2, Layout, Var};
+use candle_core::{CpuStorage, InplaceOp1, InplaceOp2, Layout, Var};
 
 fn f32_slice<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]> {
     match (s, l.contiguous_offsets()) {
@@ -41,9 +41,14 @@ impl InplaceOp2 for Polyak {
             candle_core::bail!("polyak: length {} vs {}", t.len(), s.len());
         }
         let (tau, keep) = (self.tau, 1.0 - self.tau);
-        for (t, &s) in t.iter_mut().zip(s) {
-            *t = tau * s + keep * *t;
-        }
+        crate::simd::wide(
+            #[inline(always)]
+            || {
+                for (t, &s) in t.iter_mut().zip(s) {
+                    *t = tau * s + keep * *t;
+                }
+            },
+        );
         Ok(())
     }
 }
@@ -68,23 +73,18 @@ pub(crate) struct AdamStep {
 
 struct AdamOp<'a> {
     p: AdamStep,
+    g: &'a [f32],
     m: RefCell<&'a mut [f32]>,
     v: RefCell<&'a mut [f32]>,
 }
 
-impl InplaceOp2 for AdamOp<'_> {
+impl InplaceOp1 for AdamOp<'_> {
     fn name(&self) -> &'static str {
         "veer-adam"
     }
 
-    fn cpu_fwd(
-        &self,
-        dst: &mut CpuStorage,
-        dst_l: &Layout,
-        src: &CpuStorage,
-        src_l: &Layout,
-    ) -> candle_core::Result<()> {
-        let g = f32_slice(src, src_l)?;
+    fn cpu_fwd(&self, dst: &mut CpuStorage, dst_l: &Layout) -> candle_core::Result<()> {
+        let g = self.g;
         let theta = f32_slice_mut(dst, dst_l)?;
         let mut m = self.m.borrow_mut();
         let mut v = self.v.borrow_mut();
@@ -94,21 +94,46 @@ impl InplaceOp2 for AdamOp<'_> {
         let p = self.p;
         let (b1, b2) = (p.beta1, p.beta2);
         let (c1, c2) = (1.0 - b1, 1.0 - b2);
-        for (((t, &g), m), v) in theta.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
-            let nm = b1 * *m + c1 * g;
-            let nv = b2 * *v + c2 * (g * g);
-            *m = nm;
-            *v = nv;
-            let m_hat = nm * p.scale_m;
-            let v_hat = nv * p.scale_v;
-            *t -= p.lr * (m_hat / (v_hat.sqrt() + p.eps));
-        }
+        let (m, v) = (&mut **m, &mut **v);
+        crate::simd::wide(
+            #[inline(always)]
+            || {
+                for (((t, &g), m), v) in theta.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut())
+                {
+                    let nm = b1 * *m + c1 * g;
+                    let nv = b2 * *v + c2 * (g * g);
+                    *m = nm;
+                    *v = nv;
+                    let m_hat = nm * p.scale_m;
+                    let v_hat = nv * p.scale_v;
+                    *t -= p.lr * (m_hat / (v_hat.sqrt() + p.eps));
+                }
+            },
+        );
         Ok(())
     }
 }
 
-/// One Adam step in place on a CPU f32 variable, with moments `m`, `v` held by the caller.
+/// One Adam step in place on a CPU f32 variable, with the gradient as a host slice and moments
+/// `m`, `v` held by the caller.
 pub(crate) fn adam_inplace(
+    theta: &Var,
+    grad: &[f32],
+    m: &mut [f32],
+    v: &mut [f32],
+    p: AdamStep,
+) -> candle_core::Result<()> {
+    let op = AdamOp {
+        p,
+        g: grad,
+        m: RefCell::new(m),
+        v: RefCell::new(v),
+    };
+    theta.as_tensor().inplace_op1(&op)
+}
+
+/// [`adam_inplace`] with the gradient as a CPU f32 tensor.
+pub(crate) fn adam_inplace_tensor(
     theta: &Var,
     grad: &candle_core::Tensor,
     m: &mut [f32],
@@ -116,10 +141,9 @@ pub(crate) fn adam_inplace(
     p: AdamStep,
 ) -> candle_core::Result<()> {
     let grad = grad.contiguous()?;
-    let op = AdamOp {
-        p,
-        m: RefCell::new(m),
-        v: RefCell::new(v),
+    let (storage, layout) = grad.storage_and_layout();
+    let candle_core::Storage::Cpu(cpu) = &*storage else {
+        candle_core::bail!("adam: expected a CPU gradient");
     };
-    theta.as_tensor().inplace_op2(&grad, &op)
+    adam_inplace(theta, f32_slice(cpu, layout)?, m, v, p)
 }

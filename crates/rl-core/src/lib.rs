@@ -20,6 +20,7 @@
 mod buffer;
 pub mod callback;
 pub mod checkpoint;
+pub mod dense;
 mod env;
 mod error;
 pub mod eval;
@@ -30,6 +31,7 @@ pub mod nn;
 mod optim;
 mod pendulum;
 mod pool;
+mod simd;
 mod space;
 mod toy;
 pub mod trainer;

@@ -64,6 +64,7 @@ pub(crate) fn gemm_f32(
 }
 
 /// `sum a[i] b[i]` over 16 lanes (vectorised), lanes then the tail added in a fixed order.
+#[inline(always)]
 fn dot(a: &[f32], b: &[f32]) -> f32 {
     let mut acc = [0.0f32; 16];
     let (ca, cb) = (a.chunks_exact(16), b.chunks_exact(16));
@@ -82,6 +83,7 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
 }
 
 /// `dst = [dst +] a * x` elementwise.
+#[inline(always)]
 fn axpy(dst: &mut [f32], accumulate: bool, a: f32, x: &[f32]) {
     if accumulate {
         for (d, &x) in dst.iter_mut().zip(x) {
@@ -125,29 +127,44 @@ fn gemm_serial(
     let set = |d: &mut f32, v: f32| *d = if accumulate { *d + v } else { v };
     if n == 1 && lhs_cs == 1 && rhs_rs == 1 {
         // A matrix of contiguous rows times a contiguous column: one dot product per row.
-        for (i, d) in dst.iter_mut().take(m).enumerate() {
-            set(d, dot(&lhs[i * lhs_rs..][..k], &rhs[..k]));
-        }
+        crate::simd::wide(
+            #[inline(always)]
+            || {
+                for (i, d) in dst.iter_mut().take(m).enumerate() {
+                    set(d, dot(&lhs[i * lhs_rs..][..k], &rhs[..k]));
+                }
+            },
+        );
         return;
     }
     if m == 1 && rhs_cs == 1 {
         // A row vector times a matrix of contiguous rows: a sum of scaled rows.
         let row = &mut dst[..n];
-        for p in 0..k {
-            axpy(
-                row,
-                accumulate || p > 0,
-                lhs[p * lhs_cs],
-                &rhs[p * rhs_rs..][..n],
-            );
-        }
+        crate::simd::wide(
+            #[inline(always)]
+            || {
+                for p in 0..k {
+                    axpy(
+                        row,
+                        accumulate || p > 0,
+                        lhs[p * lhs_cs],
+                        &rhs[p * rhs_rs..][..n],
+                    );
+                }
+            },
+        );
         return;
     }
     if k == 1 && rhs_cs == 1 {
         // An outer product.
-        for (i, row) in dst.chunks_exact_mut(n).take(m).enumerate() {
-            axpy(row, accumulate, lhs[i * lhs_rs], &rhs[..n]);
-        }
+        crate::simd::wide(
+            #[inline(always)]
+            || {
+                for (i, row) in dst.chunks_exact_mut(n).take(m).enumerate() {
+                    axpy(row, accumulate, lhs[i * lhs_rs], &rhs[..n]);
+                }
+            },
+        );
         return;
     }
     // SAFETY: the asserts above keep every element gemm reads or writes inside the slices;
@@ -250,9 +267,14 @@ impl CustomOp3 for LinearOp {
             inp,
         );
         if self.relu {
-            for v in &mut y {
-                *v = v.max(0.0);
-            }
+            crate::simd::wide(
+                #[inline(always)]
+                || {
+                    for v in &mut y {
+                        *v = if *v > 0.0 { *v } else { 0.0 };
+                    }
+                },
+            );
         }
         Ok((CpuStorage::F32(y), Shape::from((bsz, out))))
     }
@@ -272,9 +294,14 @@ impl CustomOp3 for LinearOp {
             with_slice(res, |y| {
                 // Written as a select (not a conditional store) so that it vectorises: a
                 // branchy version of this loop took a quarter of the whole update.
-                for (g, &y) in g.iter_mut().zip(y) {
-                    *g = if y > 0.0 { *g } else { 0.0 };
-                }
+                crate::simd::wide(
+                    #[inline(always)]
+                    || {
+                        for (g, &y) in g.iter_mut().zip(y) {
+                            *g = if y > 0.0 { *g } else { 0.0 };
+                        }
+                    },
+                );
                 Ok(())
             })?;
         }

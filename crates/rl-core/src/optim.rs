@@ -6,7 +6,7 @@ use candle_core::backprop::GradStore;
 use candle_core::{DType, Device, Tensor, Var};
 use serde::{Deserialize, Serialize};
 
-use crate::fast::{AdamStep, adam_inplace};
+use crate::fast::{AdamStep, adam_inplace, adam_inplace_tensor};
 use crate::{Error, Result};
 
 /// Adam hyper-parameters (the update of candle's `AdamW` with weight decay 0, i.e. PyTorch's Adam).
@@ -109,40 +109,63 @@ impl Adam {
         self.step_t
     }
 
-    /// One Adam step with the gradients in `grads` (variables without a gradient are skipped).
-    pub fn step(&mut self, grads: &GradStore) -> Result<()> {
+    /// Counts a step and returns its host parameters (bias corrections included).
+    fn next_step(&mut self) -> AdamStep {
         self.step_t += 1;
         let c = self.config;
         let t = self.step_t as i32;
-        let scale_m = 1.0 / (1.0 - c.beta1.powi(t));
-        let scale_v = 1.0 / (1.0 - c.beta2.powi(t));
+        AdamStep {
+            lr: c.lr as f32,
+            beta1: c.beta1 as f32,
+            beta2: c.beta2 as f32,
+            eps: c.eps as f32,
+            scale_m: (1.0 / (1.0 - c.beta1.powi(t))) as f32,
+            scale_v: (1.0 / (1.0 - c.beta2.powi(t))) as f32,
+        }
+    }
+
+    /// One Adam step with the gradients in `grads` (variables without a gradient are skipped).
+    pub fn step(&mut self, grads: &GradStore) -> Result<()> {
+        let p = self.next_step();
+        let c = self.config;
+        let t = self.step_t as i32;
         for slot in &mut self.slots {
             let Some(g) = grads.get(&slot.var) else {
                 continue;
             };
             match &mut slot.moments {
-                Moments::Host(m, v) => {
-                    let p = AdamStep {
-                        lr: c.lr as f32,
-                        beta1: c.beta1 as f32,
-                        beta2: c.beta2 as f32,
-                        eps: c.eps as f32,
-                        scale_m: scale_m as f32,
-                        scale_v: scale_v as f32,
-                    };
-                    adam_inplace(&slot.var, g, m, v, p)?;
-                }
+                Moments::Host(m, v) => adam_inplace_tensor(&slot.var, g, m, v, p)?,
                 Moments::Device(m, v) => {
                     let next_m = ((&*m * c.beta1)? + (g * (1.0 - c.beta1))?)?;
                     let next_v = ((&*v * c.beta2)? + (g.sqr()? * (1.0 - c.beta2))?)?;
-                    let m_hat = (&next_m * scale_m)?;
-                    let v_hat = (&next_v * scale_v)?;
+                    let m_hat = (&next_m * (1.0 / (1.0 - c.beta1.powi(t))))?;
+                    let v_hat = (&next_v * (1.0 / (1.0 - c.beta2.powi(t))))?;
                     let upd = (m_hat / (v_hat.sqrt()? + c.eps)?)?;
                     slot.var.set(&(slot.var.as_tensor() - (upd * c.lr)?)?)?;
                     *m = next_m;
                     *v = next_v;
                 }
             }
+        }
+        Ok(())
+    }
+
+    /// One Adam step with gradients given as host slices, paired with their variables
+    /// (variables without a gradient are skipped). CPU f32 variables only.
+    pub fn step_host(&mut self, grads: &[(&Var, &[f32])]) -> Result<()> {
+        let p = self.next_step();
+        for slot in &mut self.slots {
+            let id = slot.var.as_tensor().id();
+            let Some((_, g)) = grads.iter().find(|(v, _)| v.as_tensor().id() == id) else {
+                continue;
+            };
+            let Moments::Host(m, v) = &mut slot.moments else {
+                return Err(Error::InvalidConfig {
+                    field: "device",
+                    reason: "Adam::step_host needs CPU f32 variables".into(),
+                });
+            };
+            adam_inplace(&slot.var, g, m, v, p)?;
         }
         Ok(())
     }

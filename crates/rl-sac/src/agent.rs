@@ -23,6 +23,8 @@ use veer_rl::{
 
 use crate::{EntCoef, SacConfig};
 
+mod host;
+
 /// `log π(a|s)` of a tanh-squashed Gaussian, per row, given the pre-squash sample
 /// `u = mean + std * eps`: `Σ_i [log N(eps_i) - log_std_i - log(1 - tanh(u_i)²)]`, with
 /// `log(1 - tanh(u)²) = 2 (log 2 - u - softplus(-2u))` (exact and stable, no epsilon).
@@ -62,6 +64,8 @@ pub struct SacNets {
     target_entropy: f64,
     /// Gradient steps taken (for `target_update_interval`).
     n_updates: u64,
+    /// Buffers of the host update.
+    work: host::Workspace,
 }
 
 impl std::fmt::Debug for SacNets {
@@ -84,15 +88,17 @@ struct ModelFile {
     n_updates: u64,
 }
 
+fn normal_vec(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
+    (0..n).map(|_| StandardNormal.sample(rng)).collect()
+}
+
 fn normal_tensor(
     rng: &mut ChaCha8Rng,
     rows: usize,
     cols: usize,
     device: &Device,
 ) -> Result<Tensor> {
-    let v: Vec<f32> = (0..rows * cols)
-        .map(|_| StandardNormal.sample(rng))
-        .collect();
+    let v = normal_vec(rng, rows * cols);
     Ok(Tensor::from_vec(v, (rows, cols), device)?)
 }
 
@@ -217,6 +223,7 @@ impl SacNets {
             alpha_opt,
             target_entropy,
             n_updates: 0,
+            work: host::Workspace::default(),
         })
     }
 
@@ -321,10 +328,33 @@ impl SacNets {
         Ok((rewards + (not_done * next_q)?.affine(self.config.gamma, 0.0)?)?.detach())
     }
 
+    /// Whether the update runs by hand on host slices (CPU f32), not through autograd.
+    fn on_host(&self) -> bool {
+        self.device.is_cpu()
+    }
+
     /// One SAC gradient step on a batch, with the reparameterisation noise given explicitly
     /// (`eps_pi` for the actor loss on `obs`, `eps_next` for the target on `next_obs`, both
-    /// `[batch, act_dim]`). Returns cleanrl-named metrics.
+    /// `[batch, act_dim]`). Returns cleanrl-named metrics. On the CPU the gradients are
+    /// computed by hand (the same losses, several times less overhead); elsewhere by
+    /// [`SacNets::update_with_noise_autograd`].
     pub fn update_with_noise(
+        &mut self,
+        batch: &Batch,
+        eps_pi: &Tensor,
+        eps_next: &Tensor,
+    ) -> Result<Vec<(&'static str, f64)>> {
+        if self.on_host() {
+            let eps_pi = eps_pi.flatten_all()?.to_vec1::<f32>()?;
+            let eps_next = eps_next.flatten_all()?.to_vec1::<f32>()?;
+            return self.update_host(batch, &eps_pi, &eps_next);
+        }
+        self.update_with_noise_autograd(batch, eps_pi, eps_next)
+    }
+
+    /// [`SacNets::update_with_noise`] through candle's autograd, on any device: the reference
+    /// the CPU update is tested against.
+    pub fn update_with_noise_autograd(
         &mut self,
         batch: &Batch,
         eps_pi: &Tensor,
@@ -449,9 +479,14 @@ impl OffPolicyAgent for SacNets {
     }
 
     fn update(&mut self, batch: &Batch, rng: &mut ChaCha8Rng) -> Result<Vec<(&'static str, f64)>> {
+        if self.on_host() {
+            let eps_pi = normal_vec(rng, batch.len * self.act_dim);
+            let eps_next = normal_vec(rng, batch.len * self.act_dim);
+            return self.update_host(batch, &eps_pi, &eps_next);
+        }
         let eps_pi = normal_tensor(rng, batch.len, self.act_dim, &self.device)?;
         let eps_next = normal_tensor(rng, batch.len, self.act_dim, &self.device)?;
-        self.update_with_noise(batch, &eps_pi, &eps_next)
+        self.update_with_noise_autograd(batch, &eps_pi, &eps_next)
     }
 
     fn save_model(&self, dir: &Path) -> Result<()> {

@@ -1,0 +1,246 @@
+//! MLP passes on the host (CPU f32) with a hand-written backward: a forward that keeps each
+//! layer's output, the weight gradients of a whole batch, and the input gradient of some rows
+//! through fixed weights. Plain slices and reusable buffers, no autograd graph: what an update
+//! written by hand is made of (see `veer-sac`). The matrix products are those of the fused
+//! candle op, so the bits are the same at any thread count.
+
+use candle_core::{CpuStorage, Storage, Var};
+
+use crate::linear_op::gemm_f32;
+use crate::{Error, Mlp, Result};
+
+/// One layer's parameters on the host: `y = x wᵀ + b`, `w` `[out_dim, in_dim]` row-major.
+#[derive(Debug, Clone, Copy)]
+pub struct HostLayer<'a> {
+    /// Weight, `out_dim x in_dim`.
+    pub w: &'a [f32],
+    /// Bias, `out_dim`.
+    pub b: &'a [f32],
+    /// Input width.
+    pub in_dim: usize,
+    /// Output width.
+    pub out_dim: usize,
+}
+
+/// The gradients of one layer's weight and bias.
+#[derive(Debug, Clone, Default)]
+pub struct LayerGrads {
+    /// `d loss / d w`, `out_dim x in_dim`.
+    pub w: Vec<f32>,
+    /// `d loss / d b`, `out_dim`.
+    pub b: Vec<f32>,
+}
+
+/// What a forward pass keeps for its backward: every layer's output (after the ReLU for hidden
+/// layers), `rows` rows each.
+#[derive(Debug, Clone, Default)]
+pub struct Trace {
+    /// Rows (samples) of the pass.
+    pub rows: usize,
+    /// Output of layer `i`, `rows x out_dim(i)`.
+    pub outs: Vec<Vec<f32>>,
+}
+
+impl Trace {
+    /// The network's output, `rows x out_dim` of the last layer.
+    pub fn output(&self) -> &[f32] {
+        self.outs.last().map_or(&[], |o| o.as_slice())
+    }
+}
+
+/// Runs `f` on the data of `vars` as host slices, read-locked for the call. Every variable must be
+/// a contiguous f32 tensor on the CPU.
+pub fn with_host_data<R>(vars: &[&Var], f: impl FnOnce(&[&[f32]]) -> R) -> Result<R> {
+    let guards: Vec<_> = vars
+        .iter()
+        .map(|v| v.as_tensor().storage_and_layout())
+        .collect();
+    let mut slices = Vec::with_capacity(vars.len());
+    for (storage, layout) in &guards {
+        match (&**storage, layout.contiguous_offsets()) {
+            (Storage::Cpu(CpuStorage::F32(v)), Some((a, b))) => slices.push(&v[a..b]),
+            _ => {
+                return Err(Error::InvalidConfig {
+                    field: "device",
+                    reason: "host passes need contiguous f32 variables on the CPU".into(),
+                });
+            }
+        }
+    }
+    Ok(f(&slices))
+}
+
+/// The layers of `mlp` over `data`, the slices of its variables in [`Mlp::vars`] order (weight,
+/// bias, input layer first) as [`with_host_data`] gives them.
+pub fn host_layers<'a>(mlp: &Mlp, data: &[&'a [f32]]) -> Vec<HostLayer<'a>> {
+    mlp.layers
+        .iter()
+        .zip(data.chunks_exact(2))
+        .map(|(l, wb)| HostLayer {
+            w: wb[0],
+            b: wb[1],
+            in_dim: l.in_dim(),
+            out_dim: l.out_dim(),
+        })
+        .collect()
+}
+
+/// The forward pass of `x` (`rows x in_dim`), ReLU after every layer but the last, each layer's
+/// output kept in `trace`.
+pub fn forward(layers: &[HostLayer<'_>], x: &[f32], rows: usize, trace: &mut Trace) {
+    let threads = crate::num_threads();
+    trace.rows = rows;
+    trace.outs.resize_with(layers.len(), Vec::new);
+    for (i, l) in layers.iter().enumerate() {
+        let (done, rest) = trace.outs.split_at_mut(i);
+        let input = if i == 0 { x } else { &done[i - 1] };
+        let y = &mut rest[0];
+        y.resize(rows * l.out_dim, 0.0);
+        // y (rows x out) = x (rows x in) * wᵀ (in x out); wᵀ[p][j] = w[j * in + p].
+        gemm_f32(
+            threads, rows, l.out_dim, l.in_dim, y, false, input, l.in_dim, 1, l.w, 1, l.in_dim,
+        );
+        let rows_of = y.chunks_exact_mut(l.out_dim);
+        let hidden = i + 1 < layers.len();
+        crate::simd::wide(
+            #[inline(always)]
+            || {
+                if hidden {
+                    for row in rows_of {
+                        for (v, &b) in row.iter_mut().zip(l.b) {
+                            // A select, not `max` (whose NaN rule keeps it from vectorising).
+                            let s = *v + b;
+                            *v = if s > 0.0 { s } else { 0.0 };
+                        }
+                    }
+                } else {
+                    for row in rows_of {
+                        for (v, &b) in row.iter_mut().zip(l.b) {
+                            *v += b;
+                        }
+                    }
+                }
+            },
+        );
+    }
+}
+
+/// `v[..n]`, growing `v` if it is shorter (never shrinking it), so that a buffer is reused
+/// without being cleared each time.
+fn at_least(v: &mut Vec<f32>, n: usize) -> &mut [f32] {
+    if v.len() < n {
+        v.resize(n, 0.0);
+    }
+    &mut v[..n]
+}
+
+/// `g *= (h > 0)` elementwise: the ReLU's backward, given its output `h`.
+fn relu_mask(g: &mut [f32], h: &[f32]) {
+    // A select, not a branch, so that it vectorises.
+    crate::simd::wide(
+        #[inline(always)]
+        || {
+            for (g, &h) in g.iter_mut().zip(h) {
+                *g = if h > 0.0 { *g } else { 0.0 };
+            }
+        },
+    )
+}
+
+/// The weight gradients of every layer for the pass in `trace` (of input `x`), given
+/// `dy = d loss / d output` (its first `rows x out_dim` elements; `dy` and `scratch` are buffers,
+/// overwritten). `grads` gets one entry per layer. The input gradient is not computed.
+pub fn backward_weights(
+    layers: &[HostLayer<'_>],
+    x: &[f32],
+    trace: &Trace,
+    dy: &mut Vec<f32>,
+    scratch: &mut Vec<f32>,
+    grads: &mut Vec<LayerGrads>,
+) {
+    let threads = crate::num_threads();
+    let rows = trace.rows;
+    grads.resize_with(layers.len(), LayerGrads::default);
+    for (i, l) in layers.iter().enumerate().rev() {
+        let input = if i == 0 { x } else { &trace.outs[i - 1] };
+        let g = &mut grads[i];
+        g.w.resize(l.out_dim * l.in_dim, 0.0);
+        // dw (out x in) = dyᵀ (out x rows) * x (rows x in); dyᵀ[j][r] = dy[r * out + j].
+        gemm_f32(
+            threads, l.out_dim, l.in_dim, rows, &mut g.w, false, dy, 1, l.out_dim, input, l.in_dim,
+            1,
+        );
+        g.b.clear();
+        g.b.resize(l.out_dim, 0.0);
+        crate::simd::wide(
+            #[inline(always)]
+            || {
+                for row in dy[..rows * l.out_dim].chunks_exact(l.out_dim) {
+                    for (d, &v) in g.b.iter_mut().zip(row) {
+                        *d += v;
+                    }
+                }
+            },
+        );
+        if i > 0 {
+            // dx (rows x in) = dy (rows x out) * w (out x in), then through the previous ReLU.
+            let dx = at_least(scratch, rows * l.in_dim);
+            gemm_f32(
+                threads, rows, l.in_dim, l.out_dim, dx, false, dy, l.out_dim, 1, l.w, l.in_dim, 1,
+            );
+            relu_mask(dx, input);
+            std::mem::swap(dy, scratch);
+        }
+    }
+}
+
+/// The gradient with respect to input columns `cols` of the rows `rows` of the pass in `trace`,
+/// the weights held fixed, given `dy` (its first `rows.len() x out_dim` elements: the output
+/// gradients of those rows; `dy` and `scratch` are buffers, overwritten). Writes `rows.len() x cols.len()` into `dx`. Rows not
+/// listed cost nothing: for a loss that reaches only some rows (a minimum over twin critics).
+pub fn input_grad_rows(
+    layers: &[HostLayer<'_>],
+    trace: &Trace,
+    rows: &[usize],
+    cols: std::ops::Range<usize>,
+    dy: &mut Vec<f32>,
+    scratch: &mut Vec<f32>,
+    dx: &mut Vec<f32>,
+) {
+    let threads = crate::num_threads();
+    let m = rows.len();
+    for (i, l) in layers.iter().enumerate().rev() {
+        if i == 0 {
+            // dx (m x cols) = dy (m x out) * w[:, cols] (out x cols).
+            dx.resize(m * cols.len(), 0.0);
+            if m > 0 && !cols.is_empty() {
+                gemm_f32(
+                    threads,
+                    m,
+                    cols.len(),
+                    l.out_dim,
+                    dx,
+                    false,
+                    dy,
+                    l.out_dim,
+                    1,
+                    &l.w[cols.start..],
+                    l.in_dim,
+                    1,
+                );
+            }
+            return;
+        }
+        let next = at_least(scratch, m * l.in_dim);
+        if m > 0 {
+            gemm_f32(
+                threads, m, l.in_dim, l.out_dim, next, false, dy, l.out_dim, 1, l.w, l.in_dim, 1,
+            );
+        }
+        let h = &trace.outs[i - 1];
+        for (g, &r) in next.chunks_exact_mut(l.in_dim).zip(rows) {
+            relu_mask(g, &h[r * l.in_dim..][..l.in_dim]);
+        }
+        std::mem::swap(dy, scratch);
+    }
+}
