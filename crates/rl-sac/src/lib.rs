@@ -3,7 +3,10 @@
 //! A tanh-squashed Gaussian actor with the log-probability correction, twin critics with Polyak
 //! target critics, a fixed or automatically tuned entropy coefficient (target entropy `-|A|`),
 //! and Adam. The update follows Stable-Baselines3's `SAC.train()` step by step; [`SacConfig`]'s
-//! defaults are Stable-Baselines3's, and [`SacConfig::paper`] holds the paper's settings.
+//! defaults are Stable-Baselines3's, and [`SacConfig::paper`] holds the paper's settings. On the
+//! CPU the update's gradients are written by hand on host slices ([`veer_rl::dense`]); on other
+//! devices, and as the reference they are tested against, candle's autograd computes them
+//! ([`SacNets::update_with_noise_autograd`]).
 //!
 //! ```no_run
 //! use veer_rl::{Pendulum, Environment};
