@@ -244,3 +244,105 @@ pub fn input_grad_rows(
         std::mem::swap(dy, scratch);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use candle_core::{Device, Tensor};
+    use candle_nn::VarMap;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+    use crate::Activation;
+
+    fn close(what: &str, got: &[f32], want: &Tensor) {
+        let want = want.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        assert_eq!(got.len(), want.len(), "{what}: length");
+        let scale = want.iter().fold(1e-6f32, |m, w| m.max(w.abs()));
+        for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+            assert!(
+                (g - w).abs() <= 1e-5 * scale,
+                "{what}[{i}]: {g} vs autograd {w}"
+            );
+        }
+    }
+
+    /// Forward, weight gradients and the input gradient of some rows, against candle's own ops
+    /// and autograd for `loss = sum(output * c)`.
+    #[test]
+    fn passes_match_autograd() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let (rows, inp, out) = (37, 9, 3);
+        let vm = VarMap::new();
+        let mlp = Mlp::new(
+            &vm,
+            "m",
+            &[inp, 20, 13, out],
+            Activation::Relu,
+            &Device::Cpu,
+            &mut rng,
+        )
+        .unwrap();
+        let x: Vec<f32> = (0..rows * inp)
+            .map(|_| rng.random_range(-2.0..2.0))
+            .collect();
+        let c: Vec<f32> = (0..rows * out)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let xt = candle_core::Var::from_slice(&x, (rows, inp), &Device::Cpu).unwrap();
+        let ct = Tensor::from_slice(&c, (rows, out), &Device::Cpu).unwrap();
+        let y = mlp.forward_reference(xt.as_tensor()).unwrap();
+        let grads = (&y * &ct).unwrap().sum_all().unwrap().backward().unwrap();
+
+        let vars: Vec<&Var> = mlp.vars().collect();
+        with_host_data(&vars, |d| {
+            let layers = host_layers(&mlp, d);
+            let mut trace = Trace::default();
+            // Twice, the second time into the buffers the first one left.
+            for _ in 0..2 {
+                forward(&layers, &x, rows, &mut trace);
+                close("output", trace.output(), &y);
+                let (mut dy, mut scratch, mut g) = (c.clone(), vec![7.0; 3], Vec::new());
+                backward_weights(&layers, &x, &trace, &mut dy, &mut scratch, &mut g);
+                for (i, (l, g)) in mlp.layers.iter().zip(&g).enumerate() {
+                    close(
+                        &format!("w{i}"),
+                        &g.w,
+                        grads.get(l.weight.as_tensor()).unwrap(),
+                    );
+                    close(
+                        &format!("b{i}"),
+                        &g.b,
+                        grads.get(l.bias.as_tensor()).unwrap(),
+                    );
+                }
+            }
+            let dx_all = grads.get(xt.as_tensor()).unwrap().to_vec2::<f32>().unwrap();
+            let picked = [3usize, 0, 36, 17];
+            let mut dy: Vec<f32> = picked
+                .iter()
+                .flat_map(|&r| c[r * out..][..out].to_vec())
+                .collect();
+            let (mut scratch, mut dx) = (vec![1.0; 500], Vec::new());
+            input_grad_rows(
+                &layers,
+                &trace,
+                &picked,
+                2..7,
+                &mut dy,
+                &mut scratch,
+                &mut dx,
+            );
+            let want: Vec<f32> = picked
+                .iter()
+                .flat_map(|&r| dx_all[r][2..7].to_vec())
+                .collect();
+            close(
+                "dx",
+                &dx,
+                &Tensor::from_vec(want, picked.len() * 5, &Device::Cpu).unwrap(),
+            );
+        })
+        .unwrap();
+    }
+}

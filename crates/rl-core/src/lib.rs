@@ -1,6 +1,7 @@
 //! Shared reinforcement-learning pieces for veer: the [`Environment`] trait with Gymnasium
 //! semantics and an environment checker ([`check_env`]), a classic [`Pendulum`], the
-//! [`ReplayBuffer`], MLPs with seeded initialisation ([`Mlp`]), Polyak updates
+//! [`ReplayBuffer`], MLPs with seeded initialisation ([`Mlp`]) and their passes on host slices
+//! with a hand-written backward ([`dense`]), Polyak updates
 //! ([`soft_update`]), an [`Adam`] whose state can be checkpointed, evaluation ([`evaluate`]),
 //! callbacks, metric sinks, atomic checkpoints, and the off-policy training loop
 //! ([`OffPolicyTrainer`]) that SAC and DDPG share.
