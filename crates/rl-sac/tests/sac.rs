@@ -335,7 +335,36 @@ fn bad_inputs_are_errors() {
         .is_err()
     );
     assert!(Sac::load(tmpdir("nothing"), &Device::Cpu).is_err());
-    let _ = Batch::default();
+    // An update whose noise or batch has the wrong size is an error, not a panic.
+    let mut sac = sac;
+    let batch = Batch {
+        obs: vec![0.1; 4 * 3],
+        actions: vec![0.2; 4],
+        rewards: vec![1.0; 4],
+        next_obs: vec![0.3; 4 * 3],
+        terminated: vec![0.0; 4],
+        len: 4,
+    };
+    let noise = |n: usize| Tensor::from_vec(vec![0.5f32; n], n, &Device::Cpu).unwrap();
+    assert!(
+        sac.nets
+            .update_with_noise(&batch, &noise(4), &noise(4))
+            .is_ok()
+    );
+    assert!(
+        sac.nets
+            .update_with_noise(&batch, &noise(3), &noise(4))
+            .is_err()
+    );
+    let short = Batch {
+        rewards: vec![1.0; 3],
+        ..batch
+    };
+    assert!(
+        sac.nets
+            .update_with_noise(&short, &noise(4), &noise(4))
+            .is_err()
+    );
 }
 
 #[test]

@@ -9,7 +9,7 @@ use veer_rl::dense::{
     with_host_data,
 };
 use veer_rl::metrics::names;
-use veer_rl::{Batch, Mlp, Result};
+use veer_rl::{Batch, Error, Mlp, Result};
 
 use super::SacNets;
 
@@ -139,6 +139,24 @@ impl SacNets {
             self.config.log_std_min as f32,
             self.config.log_std_max as f32,
         );
+        let sizes = [
+            ("batch observations", batch.obs.len(), b * o),
+            ("batch next observations", batch.next_obs.len(), b * o),
+            ("batch actions", batch.actions.len(), b * a),
+            ("batch rewards", batch.rewards.len(), b),
+            ("batch terminations", batch.terminated.len(), b),
+            ("actor noise", eps_pi.len(), b * a),
+            ("target noise", eps_next.len(), b * a),
+        ];
+        for (what, got, expected) in sizes {
+            if got != expected {
+                return Err(Error::DimensionMismatch {
+                    what,
+                    expected,
+                    got,
+                });
+            }
+        }
         let mut ws = std::mem::take(&mut self.work);
         let mut out = Vec::with_capacity(9);
 
