@@ -4,7 +4,9 @@
 //! written by hand is made of (see `veer-sac`). The matrix products are those of the fused
 //! candle op, so the bits are the same at any thread count.
 
-use candle_core::{CpuStorage, Storage, Var};
+use candle_core::{Storage, Var};
+
+use crate::fast::f32_slice;
 
 use crate::linear_op::gemm_f32;
 use crate::{Error, Mlp, Result};
@@ -57,15 +59,14 @@ pub fn with_host_data<R>(vars: &[&Var], f: impl FnOnce(&[&[f32]]) -> R) -> Resul
         .collect();
     let mut slices = Vec::with_capacity(vars.len());
     for (storage, layout) in &guards {
-        match (&**storage, layout.contiguous_offsets()) {
-            (Storage::Cpu(CpuStorage::F32(v)), Some((a, b))) => slices.push(&v[a..b]),
-            _ => {
-                return Err(Error::InvalidConfig {
-                    field: "device",
-                    reason: "host passes need contiguous f32 variables on the CPU".into(),
-                });
-            }
-        }
+        let slice = match &**storage {
+            Storage::Cpu(cpu) => f32_slice(cpu, layout).ok(),
+            _ => None,
+        };
+        slices.push(slice.ok_or_else(|| Error::InvalidConfig {
+            field: "device",
+            reason: "host passes need contiguous f32 variables on the CPU".into(),
+        })?);
     }
     Ok(f(&slices))
 }
@@ -87,6 +88,9 @@ pub fn host_layers<'a>(mlp: &Mlp, data: &[&'a [f32]]) -> Vec<HostLayer<'a>> {
 
 /// The forward pass of `x` (`rows x in_dim`), ReLU after every layer but the last, each layer's
 /// output kept in `trace`.
+///
+/// # Panics
+/// If `x` or a layer's slices are shorter than their stated shapes.
 pub fn forward(layers: &[HostLayer<'_>], x: &[f32], rows: usize, trace: &mut Trace) {
     let threads = crate::num_threads();
     trace.rows = rows;
@@ -150,6 +154,9 @@ fn relu_mask(g: &mut [f32], h: &[f32]) {
 /// The weight gradients of every layer for the pass in `trace` (of input `x`), given
 /// `dy = d loss / d output` (its first `rows x out_dim` elements; `dy` and `scratch` are buffers,
 /// overwritten). `grads` gets one entry per layer. The input gradient is not computed.
+///
+/// # Panics
+/// If `x`, `dy` or `trace` do not hold the shapes of the pass through `layers`.
 pub fn backward_weights(
     layers: &[HostLayer<'_>],
     x: &[f32],
@@ -198,6 +205,9 @@ pub fn backward_weights(
 /// the weights held fixed, given `dy` (its first `rows.len() x out_dim` elements: the output
 /// gradients of those rows; `dy` and `scratch` are buffers, overwritten). Writes `rows.len() x cols.len()` into `dx`. Rows not
 /// listed cost nothing: for a loss that reaches only some rows (a minimum over twin critics).
+///
+/// # Panics
+/// If a row or a column is out of range, or `dy` is shorter than stated.
 pub fn input_grad_rows(
     layers: &[HostLayer<'_>],
     trace: &Trace,

@@ -4,6 +4,8 @@
 
 use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Storage, Tensor};
 
+use crate::fast::f32_slice;
+
 /// Products with fewer multiply-adds than this stay on one thread (a thread costs more).
 const PAR_MIN_MACS: usize = 1 << 22;
 
@@ -194,13 +196,6 @@ fn gemm_serial(
     }
 }
 
-fn slice<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]> {
-    match (s, l.contiguous_offsets()) {
-        (CpuStorage::F32(v), Some((a, b))) => Ok(&v[a..b]),
-        _ => candle_core::bail!("veer-linear: expected contiguous f32 on CPU"),
-    }
-}
-
 fn with_slice<R>(
     t: &Tensor,
     f: impl FnOnce(&[f32]) -> candle_core::Result<R>,
@@ -208,7 +203,7 @@ fn with_slice<R>(
     let t = t.contiguous()?;
     let (st, l) = t.storage_and_layout();
     match &*st {
-        Storage::Cpu(c) => f(slice(c, l)?),
+        Storage::Cpu(c) => f(f32_slice(c, l)?),
         _ => candle_core::bail!("veer-linear: expected a CPU tensor"),
     }
 }
@@ -236,7 +231,7 @@ impl CustomOp3 for LinearOp {
         s3: &CpuStorage,
         l3: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
-        let (x, w, b) = (slice(s1, l1)?, slice(s2, l2)?, slice(s3, l3)?);
+        let (x, w, b) = (f32_slice(s1, l1)?, f32_slice(s2, l2)?, f32_slice(s3, l3)?);
         let (bsz, inp) = l1.shape().dims2()?;
         let (out, inp2) = l2.shape().dims2()?;
         if inp != inp2 || b.len() != out {

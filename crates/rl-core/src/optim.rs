@@ -109,18 +109,24 @@ impl Adam {
         self.step_t
     }
 
+    /// The bias corrections `1 / (1 - beta^t)` of the moments at the current step.
+    fn bias_scales(&self) -> (f64, f64) {
+        let (c, t) = (self.config, self.step_t as i32);
+        (1.0 / (1.0 - c.beta1.powi(t)), 1.0 / (1.0 - c.beta2.powi(t)))
+    }
+
     /// Counts a step and returns its host parameters (bias corrections included).
     fn next_step(&mut self) -> AdamStep {
         self.step_t += 1;
         let c = self.config;
-        let t = self.step_t as i32;
+        let (scale_m, scale_v) = self.bias_scales();
         AdamStep {
             lr: c.lr as f32,
             beta1: c.beta1 as f32,
             beta2: c.beta2 as f32,
             eps: c.eps as f32,
-            scale_m: (1.0 / (1.0 - c.beta1.powi(t))) as f32,
-            scale_v: (1.0 / (1.0 - c.beta2.powi(t))) as f32,
+            scale_m: scale_m as f32,
+            scale_v: scale_v as f32,
         }
     }
 
@@ -128,7 +134,7 @@ impl Adam {
     pub fn step(&mut self, grads: &GradStore) -> Result<()> {
         let p = self.next_step();
         let c = self.config;
-        let t = self.step_t as i32;
+        let (scale_m, scale_v) = self.bias_scales();
         for slot in &mut self.slots {
             let Some(g) = grads.get(&slot.var) else {
                 continue;
@@ -138,8 +144,8 @@ impl Adam {
                 Moments::Device(m, v) => {
                     let next_m = ((&*m * c.beta1)? + (g * (1.0 - c.beta1))?)?;
                     let next_v = ((&*v * c.beta2)? + (g.sqr()? * (1.0 - c.beta2))?)?;
-                    let m_hat = (&next_m * (1.0 / (1.0 - c.beta1.powi(t))))?;
-                    let v_hat = (&next_v * (1.0 / (1.0 - c.beta2.powi(t))))?;
+                    let m_hat = (&next_m * scale_m)?;
+                    let v_hat = (&next_v * scale_v)?;
                     let upd = (m_hat / (v_hat.sqrt()? + c.eps)?)?;
                     slot.var.set(&(slot.var.as_tensor() - (upd * c.lr)?)?)?;
                     *m = next_m;
