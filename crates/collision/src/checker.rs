@@ -1,6 +1,6 @@
 //! [`ArmChecker`]: FK plus collision queries from joint values, and motion validation.
 
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 use veer_kinematics::{JointKind, Robot};
 
@@ -49,6 +49,8 @@ pub struct Scratch {
     q: Vec<f64>,
     values: Vec<f64>,
     stack: Vec<(f64, usize, f64, usize)>,
+    /// Which constraints (links, then pairs) the next state evaluates.
+    need: Vec<bool>,
     end: EndState,
 }
 
@@ -129,16 +131,23 @@ impl MotionCheck {
 ///
 /// For a joint step `Δq`, every point `x` of link `l` moves by at most
 /// `B_l(Δq) = Σ_j r_{j,l} |m_j Δq_{v(j)}|` over the joints `j` on the chain from the root to `l`,
-/// where `v(j)` is the joint's variable, `m_j` its mimic multiplier (1 otherwise), and
-/// `r_{j,l} = Σ_{j' after j on the chain} |t_{j'}| + |c_l| + ρ_l` for a revolute joint
-/// (`t_{j'}` the joint origins' offsets, `c_l`, `ρ_l` the link's bounding sphere in its frame:
-/// a bound, valid in every configuration, on the distance of any point of `l` from joint `j`'s
-/// axis), and `r_{j,l} = 1` for a prismatic joint. The bound holds at every point of a straight
-/// joint-space segment, so along `q(s) = q0 + s (q1 - q0)` the arm-sphere signed distance of
-/// link `l` changes by at most `M_l |s - s'|` with `M_l = B_l(q1 - q0)`, and a link pair's
-/// distance by at most `(M_a + M_b) |s - s'|`. An interval `[s_a, s_b]` whose end states have
-/// clearances (distance minus margin) `c_a, c_b > 0` is free when `M (s_b - s_a) < c_a + c_b`
-/// for every link and pair; otherwise it is bisected.
+/// where `v(j)` is the joint's variable, `m_j` its mimic multiplier (1 otherwise), `r_{j,l} = 1`
+/// for a prismatic joint, and for a revolute joint `r_{j,l}` bounds the distance of any point of
+/// `l` from joint `j`'s axis in every configuration: for the first movable joint above the link
+/// (rigidly attached to it) the exact largest distance of its shapes from the axis; above that,
+/// `|o_⊥| + R`, with `o_⊥` the offset from `j`'s axis of the origin of the next movable joint
+/// below (fixed in `j`'s frame) and `R` a bound on the distance of the link's points from that
+/// origin (its shapes' reach, plus the joint offsets and prismatic extensions in between); never
+/// more than `R + |o|`, the distance from `j`'s origin. The bound holds at every point of a
+/// straight joint-space segment, so along `q(s) = q0 + s (q1 - q0)` the arm-sphere signed
+/// distance of link `l` changes by at most `M_l |s - s'|` with `M_l = B_l(q1 - q0)`, and a link
+/// pair's distance by at most `(M_a + M_b) |s - s'|`.
+///
+/// An interval `[s_a, s_b]` whose end states have clearances (distance minus margin)
+/// `c_a, c_b > 0` is free when `M (s_b - s_a) < c_a + c_b` for every link and pair. Otherwise it
+/// is split inside the part neither end covers (`c_a / M` from one end, `c_b / M` from the
+/// other), and the new state evaluates only the links and pairs not yet certified on the interval
+/// (the others cannot fail inside it), with FK up to the deepest of them.
 #[derive(Debug, Clone)]
 pub struct ArmChecker {
     robot: Robot,
@@ -274,6 +283,7 @@ impl ArmChecker {
             q: vec![0.0; self.robot.dof()],
             values: Vec::new(),
             stack: Vec::new(),
+            need: Vec::new(),
             end: EndState::default(),
         }
     }
@@ -481,57 +491,77 @@ impl ArmChecker {
     }
 
     /// Evaluates the constraint clearances at `q(s)` into the value arena; returns its index or
-    /// `None` when the state is invalid. The state certifies at most `span` of the segment on
-    /// either side, so a link whose clearance lower bound already covers `rates[l] * span` keeps
-    /// that bound instead of its exact distance.
+    /// `None` when the state is invalid. Only the constraints marked in `scratch.need` (links,
+    /// then pairs) are evaluated; the others get `+inf` (they are certified around the state
+    /// already). With `span` (an end state, certifying at most `span` of the segment on either
+    /// side), a link whose clearance lower bound already covers `rates[l] * span` keeps that
+    /// bound instead of its exact distance; without, needed links are near and go straight to
+    /// their exact distances.
     #[allow(clippy::too_many_arguments)]
     fn eval_state(
         &self,
         q0: &[f64],
         q1: &[f64],
         s: f64,
-        span: f64,
+        span: Option<f64>,
         rates: &[f64],
         spheres: &[Sphere],
         scratch: &mut Scratch,
     ) -> Result<Option<usize>> {
+        let nl = self.model.num_links();
+        let np = self.num_pairs();
+        // the poses up to the deepest link evaluated
+        let need = &scratch.need;
+        let deepest_link = (0..nl).rev().find(|&l| need[l]).unwrap_or(0);
+        let deepest = self.pairs[..np]
+            .iter()
+            .zip(&need[nl..])
+            .filter(|(_, n)| **n)
+            .fold(deepest_link, |d, (&(a, b), _)| d.max(a).max(b));
         let mut q = std::mem::take(&mut scratch.q);
         Self::interpolate(q0, q1, s, &mut q);
-        self.robot.fk_unchecked(&q, &mut scratch.poses);
+        self.robot
+            .fk_first_unchecked(&q, &mut scratch.poses, deepest + 1);
         scratch.q = q;
-        let nl = self.model.num_links();
         let base = scratch.values.len();
-        let np = if self.config.self_collision {
-            self.pairs.len()
-        } else {
-            0
-        };
         scratch.values.resize(base + nl + np, f64::INFINITY);
-        let (poses, values) = (&scratch.poses, &mut scratch.values);
+        let (poses, values, need) = (&scratch.poses, &mut scratch.values, &scratch.need);
         let margin = self.config.margin_m;
         self.model.per_link_min_unchecked(
             poses,
             spheres,
-            |l| rates[l] * span + margin,
+            |l| need[l].then(|| span.map_or(f64::INFINITY, |span| rates[l] * span + margin)),
             &mut values[base..base + nl],
         );
         let mut ok = true;
         for v in &mut values[base..base + nl] {
-            *v -= self.config.margin_m;
+            *v -= margin;
             ok &= *v > 0.0;
         }
         if ok && np > 0 {
             for (k, &(a, b)) in self.pairs.iter().enumerate() {
+                if !need[nl + k] {
+                    continue;
+                }
                 let d =
                     self.model.link_pair_lower_or_exact(poses, a, b)? - self.config.self_margin_m;
                 values[base + nl + k] = d;
-                ok &= d > 0.0;
-                if !ok {
+                if d <= 0.0 {
+                    ok = false;
                     break;
                 }
             }
         }
         Ok(ok.then_some(base))
+    }
+
+    /// Checked link pairs (0 without self-collision).
+    fn num_pairs(&self) -> usize {
+        if self.config.self_collision {
+            self.pairs.len()
+        } else {
+            0
+        }
     }
 
     /// Validates the straight joint-space segment `q0 -> q1` with certainty: accepted only when no
@@ -573,8 +603,12 @@ impl ArmChecker {
                 .map(|(k, (a, b))| k * (b - a).abs())
                 .sum();
         }
+        let np = self.num_pairs();
         scratch.values.clear();
         scratch.stack.clear();
+        // the start state evaluates every constraint
+        scratch.need.clear();
+        scratch.need.resize(nl + np, true);
         let invalid = |f: f64, certified: f64, states: usize| MotionCheck {
             status: MotionStatus::Invalid,
             collision_fraction: Some(f),
@@ -588,35 +622,48 @@ impl ArmChecker {
             base
         } else {
             states += 1;
-            let Some(i0) = self.eval_state(q0, q1, 0.0, 1.0, rates, spheres, scratch)? else {
+            let Some(i0) = self.eval_state(q0, q1, 0.0, Some(1.0), rates, spheres, scratch)? else {
                 return Ok(invalid(0.0, 0.0, states));
             };
             i0
         };
+        // The end state takes the start's values of the constraints that do not move.
+        for (l, r) in rates.iter().enumerate() {
+            scratch.need[l] = *r > 0.0;
+        }
+        for (k, &(a, b)) in self.pairs[..np].iter().enumerate() {
+            scratch.need[nl + k] = rates[a] + rates[b] > 0.0;
+        }
         states += 1;
-        let Some(i1) = self.eval_state(q0, q1, 1.0, 1.0, rates, spheres, scratch)? else {
+        let Some(i1) = self.eval_state(q0, q1, 1.0, Some(1.0), rates, spheres, scratch)? else {
             return Ok(invalid(1.0, 0.0, states));
         };
+        for k in 0..nl + np {
+            if !scratch.need[k] {
+                scratch.values[i1 + k] = scratch.values[i0 + k];
+            }
+        }
         let mut certified = 0.0;
         scratch.stack.push((0.0, i0, 1.0, i1));
-        let np = if self.config.self_collision {
-            self.pairs.len()
-        } else {
-            0
-        };
         while let Some((sa, ia, sb, ib)) = scratch.stack.pop() {
             let ds = sb - sa;
             let vals = &scratch.values;
-            let mut free = (0..nl).all(|l| rates[l] * ds < vals[ia + l] + vals[ib + l]);
-            if free && np > 0 {
-                free = self.pairs.iter().enumerate().all(|(k, &(a, b))| {
-                    (rates[a] + rates[b]) * ds < vals[ia + nl + k] + vals[ib + nl + k]
-                });
+            // Each end's clearance covers clearance / rate of the interval; where the two
+            // coverages leave a gap for some constraint, the interval is split in that gap, and
+            // the new state evaluates those constraints only.
+            let mut gap = Gap::default();
+            let need = &mut scratch.need;
+            for l in 0..nl {
+                need[l] = gap.add(rates[l], vals[ia + l], vals[ib + l], ds);
             }
-            if free {
+            for (k, &(a, b)) in self.pairs[..np].iter().enumerate() {
+                let (ca, cb) = (vals[ia + nl + k], vals[ib + nl + k]);
+                need[nl + k] = gap.add(rates[a] + rates[b], ca, cb, ds);
+            }
+            let Some((from, to)) = gap.range else {
                 certified = sb;
                 continue;
-            }
+            };
             if states >= self.config.max_certified_states {
                 return Ok(MotionCheck {
                     status: MotionStatus::Undecided,
@@ -625,9 +672,10 @@ impl ArmChecker {
                     states_checked: states,
                 });
             }
-            let sm = 0.5 * (sa + sb);
+            // The middle of the gap, kept off the ends so that both parts shrink.
+            let sm = sa + (0.5 * (from + to)).clamp(0.125 * ds, 0.875 * ds);
             states += 1;
-            let Some(im) = self.eval_state(q0, q1, sm, 0.5 * ds, rates, spheres, scratch)? else {
+            let Some(im) = self.eval_state(q0, q1, sm, None, rates, spheres, scratch)? else {
                 return Ok(invalid(sm, certified, states));
             };
             // Left half popped first, so the certified prefix grows from s = 0.
@@ -646,6 +694,32 @@ impl ArmChecker {
     }
 }
 
+/// The uncovered part of an interval of a motion, over its constraints (see [`ArmChecker`]).
+#[derive(Debug, Default)]
+struct Gap {
+    /// From and to, as offsets from the interval's start, of the widest gap so far.
+    range: Option<(f64, f64)>,
+}
+
+impl Gap {
+    /// A constraint whose value changes by at most `rate` per unit of s, with values `ca` and
+    /// `cb` at the ends of an interval of length `ds`: the ends cover `ca / rate` and
+    /// `cb / rate` of it.
+    /// Returns whether it leaves a gap.
+    #[inline]
+    fn add(&mut self, rate: f64, ca: f64, cb: f64, ds: f64) -> bool {
+        if rate * ds < ca + cb {
+            return false;
+        }
+        let (from, to) = (ca / rate, ds - cb / rate);
+        self.range = Some(match self.range {
+            None => (from, to),
+            Some((f, t)) => (f.min(from), t.max(to)),
+        });
+        true
+    }
+}
+
 /// `rates[l * dof + v]`: bound on the displacement of any point of link `l` per unit change of
 /// joint variable `v` (see [`ArmChecker`]).
 fn displacement_rates(robot: &Robot, model: &RobotCollisionModel) -> Vec<f64> {
@@ -654,42 +728,76 @@ fn displacement_rates(robot: &Robot, model: &RobotCollisionModel) -> Vec<f64> {
     let joints = robot.joints();
     let mut rates = vec![0.0; nl * dof];
     for l in 0..nl {
-        let link = &model.links()[l];
-        if link.shapes().is_empty() {
+        let shapes = model.links()[l].shapes();
+        if shapes.is_empty() {
             continue;
         }
-        let reach = link.bounding_center_m().coords.norm() + link.bounding_radius_m();
-        // Walk from the link to the root, accumulating the distance from each joint's origin.
-        let mut lever = reach;
+        // The farthest any point of the link lies from the current frame's origin or a line
+        // through it, while only fixed joints separate the link from that frame.
+        let reach = |frame_from_link: &Isometry3<f64>, axis: Option<&Vector3<f64>>| {
+            shapes
+                .iter()
+                .map(|s| s.max_distance_m(frame_from_link, axis))
+                .fold(0.0, f64::max)
+        };
+        let mut frame_from_link = Isometry3::identity();
+        // Past a movable joint: its origin in the current frame and a bound on the distance of
+        // any point of the link from it.
+        let mut below: Option<(Point3<f64>, f64)> = None;
         let mut cur = l;
         while let Some(j) = robot.links()[cur].parent_joint {
             let joint = &joints[j];
+            // The current frame is the joint's child frame; its axis runs through the origin.
+            let from_origin = match below {
+                None => reach(&frame_from_link, None),
+                Some((o, lever)) => o.coords.norm() + lever,
+            };
             let (var, mult) = match (&joint.mimic, joint.movable_index) {
                 (Some(m), _) => (joints[m.leader].movable_index, m.multiplier),
                 (None, v) => (v, 1.0),
             };
+            let per_unit = match joint.kind {
+                JointKind::Revolute | JointKind::Continuous => {
+                    let axis = joint.axis.into_inner();
+                    let from_axis = match below {
+                        None => reach(&frame_from_link, Some(&axis)),
+                        Some((o, lever)) => (o.coords - axis * o.coords.dot(&axis)).norm() + lever,
+                    };
+                    from_axis.min(from_origin)
+                }
+                JointKind::Prismatic => 1.0,
+                JointKind::Fixed => 0.0,
+            };
             if let Some(v) = var {
-                let per_unit = match joint.kind {
-                    JointKind::Revolute | JointKind::Continuous => lever,
-                    JointKind::Prismatic => 1.0,
-                    JointKind::Fixed => 0.0,
-                };
                 rates[l * dof + v] += per_unit * mult.abs();
             }
-            lever += joint.parent_from_joint.translation.vector.norm();
-            if joint.kind == JointKind::Prismatic {
-                // The lever of the joints above grows with this joint's extension.
-                let ext = joint.limits.lower.abs().max(joint.limits.upper.abs());
-                let (m, off) = joint
-                    .mimic
-                    .as_ref()
-                    .map_or((1.0, 0.0), |m| (m.multiplier, m.offset));
-                let reach = ext * m.abs() + off.abs();
-                lever += if reach.is_finite() {
-                    reach
+            if joint.kind == JointKind::Fixed {
+                match &mut below {
+                    None => frame_from_link = joint.parent_from_joint * frame_from_link,
+                    Some((o, _)) => *o = joint.parent_from_joint * *o,
+                }
+            } else {
+                // Seen from the parent frame, the joint's origin (at zero extension) is fixed,
+                // and a prismatic joint adds its extension to the distance.
+                let ext = if joint.kind == JointKind::Prismatic {
+                    let ext = joint.limits.lower.abs().max(joint.limits.upper.abs());
+                    let (m, off) = joint
+                        .mimic
+                        .as_ref()
+                        .map_or((1.0, 0.0), |m| (m.multiplier, m.offset));
+                    let reach = ext * m.abs() + off.abs();
+                    if reach.is_finite() {
+                        reach
+                    } else {
+                        f64::INFINITY
+                    }
                 } else {
-                    f64::INFINITY
+                    0.0
                 };
+                below = Some((
+                    Point3::from(joint.parent_from_joint.translation.vector),
+                    from_origin + ext,
+                ));
             }
             cur = joint.parent_link;
         }

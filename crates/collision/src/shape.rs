@@ -70,6 +70,9 @@ pub struct CollisionShape {
     link_from_parry: Pose,
     bounding_center_m: Point3<f64>,
     bounding_radius_m: f64,
+    /// `1 / |b - a|²` of a capsule's segment (0 when it is a point, and for other shapes): the
+    /// hot distance query multiplies instead of dividing.
+    inv_length_sq: f64,
 }
 
 impl std::fmt::Debug for CollisionShape {
@@ -92,15 +95,9 @@ fn any_perpendicular(v: &Vector3<f64>) -> Vector3<f64> {
     if n > 0.0 { p / n } else { Vector3::x() }
 }
 
-/// Closest point parameter `t` in [0, 1] on segment `a + t (b - a)` to `p`.
-#[inline]
-pub(crate) fn segment_param(a: &Point3<f64>, ab: &Vector3<f64>, p: &Point3<f64>) -> f64 {
-    let l2 = ab.norm_squared();
-    if l2 <= 0.0 {
-        0.0
-    } else {
-        ((p - a).dot(ab) / l2).clamp(0.0, 1.0)
-    }
+/// `1 / x`, or 0 when `x` is not positive.
+fn inverse_or_zero(x: f64) -> f64 {
+    if x > 0.0 { 1.0 / x } else { 0.0 }
 }
 
 impl CollisionShape {
@@ -112,6 +109,7 @@ impl CollisionShape {
             link_from_parry: Pose::from_translation(convert::vec_from_point(&center_m)),
             bounding_center_m: center_m,
             bounding_radius_m: radius_m,
+            inv_length_sq: 0.0,
         }
     }
 
@@ -127,6 +125,7 @@ impl CollisionShape {
             link_from_parry: Pose::IDENTITY,
             bounding_center_m: nalgebra::center(&a_m, &b_m),
             bounding_radius_m: radius_m + 0.5 * (b_m - a_m).norm(),
+            inv_length_sq: inverse_or_zero((b_m - a_m).norm_squared()),
         }
     }
 
@@ -143,6 +142,7 @@ impl CollisionShape {
             link_from_parry: convert::pose_from_isometry(&link_from_shape) * convert::y_to_z(),
             bounding_center_m: Point3::from(link_from_shape.translation.vector),
             bounding_radius_m: radius_m.hypot(half_length_m),
+            inv_length_sq: 0.0,
         }
     }
 
@@ -158,6 +158,7 @@ impl CollisionShape {
             link_from_parry: convert::pose_from_isometry(&link_from_shape),
             bounding_center_m: Point3::from(link_from_shape.translation.vector),
             bounding_radius_m: h.norm(),
+            inv_length_sq: 0.0,
         }
     }
 
@@ -181,6 +182,7 @@ impl CollisionShape {
             link_from_parry: convert::pose_from_isometry(&link_from_shape),
             bounding_center_m: c,
             bounding_radius_m: r,
+            inv_length_sq: 0.0,
         })
     }
 
@@ -209,15 +211,72 @@ impl CollisionShape {
         self.bounding_radius_m
     }
 
+    /// How far any point of the shape lies from the origin of a frame (`axis: None`) or from the
+    /// line through that origin along the unit `axis`, the link placed by `frame_from_link`, m.
+    ///
+    /// An upper bound: exact for spheres, capsules and boxes (a distance from a point or a line
+    /// is convex, so over a convex shape it peaks at a vertex, plus the radius of a rounded one),
+    /// the bounding sphere's for convex hulls.
+    pub fn max_distance_m(
+        &self,
+        frame_from_link: &Isometry3<f64>,
+        axis: Option<&Vector3<f64>>,
+    ) -> f64 {
+        let dist = |p: Point3<f64>| {
+            let v = (frame_from_link * p).coords;
+            match axis {
+                None => v.norm(),
+                Some(a) => (v - a * v.dot(a)).norm(),
+            }
+        };
+        match &self.kind {
+            ShapeKind::Sphere { center_m, radius_m } => dist(*center_m) + radius_m,
+            ShapeKind::Capsule { a_m, b_m, radius_m } => dist(*a_m).max(dist(*b_m)) + radius_m,
+            ShapeKind::Cylinder {
+                link_from_shape,
+                radius_m,
+                half_length_m,
+            } => {
+                // each end disc lies within its radius of its centre
+                let end = |z: f64| dist(link_from_shape * Point3::new(0.0, 0.0, z));
+                end(*half_length_m).max(end(-half_length_m)) + radius_m
+            }
+            ShapeKind::Box {
+                link_from_shape,
+                half_extents_m: h,
+            } => (0..8)
+                .map(|k| {
+                    let sign = |bit: usize| if k & bit == 0 { 1.0 } else { -1.0 };
+                    let corner = Point3::new(sign(1) * h.x, sign(2) * h.y, sign(4) * h.z);
+                    dist(link_from_shape * corner)
+                })
+                .fold(0.0, f64::max),
+            ShapeKind::ConvexHull { .. } => dist(self.bounding_center_m) + self.bounding_radius_m,
+        }
+    }
+
     /// Signed distance from a point (link frame) to the solid shape; negative inside.
-    #[inline]
+    ///
+    /// Spheres and capsules (most robot models' shapes) are computed inline.
+    #[inline(always)]
     pub fn signed_distance_to_point(&self, p: &Point3<f64>) -> f64 {
         match &self.kind {
             ShapeKind::Sphere { center_m, radius_m } => (p - center_m).norm() - radius_m,
             ShapeKind::Capsule { a_m, b_m, radius_m } => {
                 let ab = b_m - a_m;
-                let t = segment_param(a_m, &ab, p);
+                let t = ((p - a_m).dot(&ab) * self.inv_length_sq).clamp(0.0, 1.0);
                 (p - (a_m + ab * t)).norm() - radius_m
+            }
+            _ => self.signed_distance_other(p),
+        }
+    }
+
+    /// [`Self::signed_distance_to_point`] of the other shapes.
+    #[inline(never)]
+    fn signed_distance_other(&self, p: &Point3<f64>) -> f64 {
+        match &self.kind {
+            ShapeKind::Sphere { .. } | ShapeKind::Capsule { .. } => {
+                self.signed_distance_to_point(p)
             }
             ShapeKind::Cylinder {
                 link_from_shape,
@@ -281,7 +340,7 @@ impl CollisionShape {
             }
             ShapeKind::Capsule { a_m, b_m, radius_m } => {
                 let ab = b_m - a_m;
-                let t = segment_param(a_m, &ab, p);
+                let t = ((p - a_m).dot(&ab) * self.inv_length_sq).clamp(0.0, 1.0);
                 let q = a_m + ab * t;
                 let d = p - q;
                 let len = d.norm();

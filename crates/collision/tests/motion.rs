@@ -162,37 +162,122 @@ fn chained_motions_reuse_the_end_state_and_keep_their_verdicts() {
     assert_eq!(blocked.collision_fraction, Some(0.0));
 }
 
+/// Points of a link's collision shapes (surface and inside, capsules' end caps often), link
+/// frame: a thousand per shape from a fixed sequence.
+fn points_on_link(link: &veer_collision::CollisionLink) -> Vec<Point3<f64>> {
+    use nalgebra::Vector3;
+    use veer_collision::ShapeKind;
+    let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+    let mut uniform = move || {
+        seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut out = Vec::new();
+    for shape in link.shapes() {
+        for _ in 0..1000 {
+            let u = Vector3::new(uniform() - 0.5, uniform() - 0.5, uniform() - 0.5);
+            let dir = if u.norm() > 1e-9 {
+                u.normalize()
+            } else {
+                Vector3::z()
+            };
+            // on the surface half of the time
+            let depth = if uniform() < 0.5 { 1.0 } else { uniform() };
+            let t = match uniform() {
+                x if x < 0.33 => 0.0,
+                x if x < 0.67 => 1.0,
+                _ => uniform(),
+            };
+            out.push(match shape.kind() {
+                ShapeKind::Sphere { center_m, radius_m } => center_m + dir * (*radius_m * depth),
+                ShapeKind::Capsule { a_m, b_m, radius_m } => {
+                    a_m + (b_m - a_m) * t + dir * (*radius_m * depth)
+                }
+                ShapeKind::Cylinder {
+                    link_from_shape,
+                    radius_m,
+                    half_length_m,
+                } => {
+                    let radial = Vector3::new(dir.x, dir.y, 0.0);
+                    let radial = if radial.norm() > 1e-9 {
+                        radial.normalize()
+                    } else {
+                        Vector3::x()
+                    };
+                    let z = if depth == 1.0 && t < 0.3 {
+                        *half_length_m
+                    } else {
+                        half_length_m * (2.0 * t - 1.0)
+                    };
+                    link_from_shape
+                        * (Point3::origin() + radial * (*radius_m * depth) + Vector3::z() * z)
+                }
+                other => panic!("no sampler for {other:?}"),
+            });
+        }
+    }
+    out
+}
+
+/// The bound on how far a link moves holds for every point of its shapes along whole motions
+/// (the path, not only its end), and it is tight where it can be: a link turned by its own
+/// joint alone moves its farthest point exactly as fast as the bound says.
 #[test]
 fn displacement_bound_dominates_actual_motion() {
     let checker = ArmChecker::kuka_iiwa();
     let robot = checker.robot();
     let model = checker.model();
-    for k in 0..50 {
+    let points: Vec<Vec<Point3<f64>>> = model.links().iter().map(points_on_link).collect();
+    for k in 0..20 {
         let q0: Vec<f64> = (0..7)
             .map(|j| ((k * 7 + j) as f64 * 0.77).sin() * 2.0)
             .collect();
         let dq: Vec<f64> = (0..7)
-            .map(|j| ((k * 3 + j) as f64 * 1.31).cos() * 0.3)
+            .map(|j| ((k * 3 + j) as f64 * 1.31).cos() * 0.8)
             .collect();
-        let q1: Vec<f64> = q0.iter().zip(&dq).map(|(a, d)| a + d).collect();
-        let p0 = robot.fk_vec(&q0).unwrap();
-        let p1 = robot.fk_vec(&q1).unwrap();
-        for l in 0..8 {
+        // path length of each point, over 50 steps of the straight joint-space segment
+        let steps = 50;
+        let poses: Vec<Vec<Isometry3<f64>>> = (0..=steps)
+            .map(|i| {
+                let s = i as f64 / steps as f64;
+                let q: Vec<f64> = q0.iter().zip(&dq).map(|(a, d)| a + s * d).collect();
+                robot.fk_vec(&q).unwrap()
+            })
+            .collect();
+        for (l, pts) in points.iter().enumerate() {
             let bound = checker.displacement_bound_m(l, &dq).unwrap();
-            let link = &model.links()[l];
-            // Farthest-reaching point of the bounding sphere along each axis direction.
-            for dir in [
-                [1.0, 0.0, 0.0],
-                [0.0, 1.0, 0.0],
-                [0.0, 0.0, 1.0],
-                [-1.0, 0.0, 0.0],
-            ] {
-                let x = link.bounding_center_m()
-                    + nalgebra::Vector3::from(dir) * link.bounding_radius_m();
-                let moved = (p1[l] * x - p0[l] * x).norm();
-                assert!(moved <= bound + 1e-12, "link {l}: {moved} > {bound}");
+            for x in pts.iter().step_by(5) {
+                let travelled: f64 = poses
+                    .windows(2)
+                    .map(|w| (w[1][l] * x - w[0][l] * x).norm())
+                    .sum();
+                assert!(
+                    travelled <= bound + 1e-12,
+                    "link {l}: {travelled} > {bound}"
+                );
             }
         }
+    }
+    // Tight for a link turned by its parent joint alone (links 1..=7 of the iiwa, joint l - 1):
+    // the fastest sampled point reaches within 3 % of the bound (and passes it only by the
+    // rounding of a 1e-6 rad finite difference).
+    let q = [0.3, -0.4, 0.5, -1.0, 0.2, 0.7, -0.1];
+    let p0 = robot.fk_vec(&q).unwrap();
+    for l in 1..8 {
+        let mut e = [0.0; 7];
+        e[l - 1] = 1e-6;
+        let mut q1 = q;
+        q1[l - 1] += 1e-6;
+        let p1 = robot.fk_vec(&q1).unwrap();
+        let fastest = points[l]
+            .iter()
+            .map(|x| (p1[l] * x - p0[l] * x).norm())
+            .fold(0.0, f64::max);
+        let bound = checker.displacement_bound_m(l, &e).unwrap();
+        assert!(
+            fastest <= bound * (1.0 + 1e-6) && fastest >= 0.97 * bound,
+            "link {l}: fastest point {fastest:e}, bound {bound:e}"
+        );
     }
 }
 

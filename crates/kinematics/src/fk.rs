@@ -27,29 +27,39 @@ impl Robot {
     ///
     /// For hot loops whose inputs are already checked. Panics if a slice is too short.
     pub fn fk_unchecked(&self, q: &[f64], poses: &mut [Isometry3<f64>]) {
+        self.fk_first_unchecked(q, poses, self.num_links());
+    }
+
+    /// [`Robot::fk_unchecked`] of the first `links` links only (parents come before children, so
+    /// their poses need no other link); `poses[links..]` is left as it was.
+    ///
+    /// For hot loops that need the links near the root only. Panics if a slice is too short.
+    pub fn fk_first_unchecked(&self, q: &[f64], poses: &mut [Isometry3<f64>], links: usize) {
+        if links == 0 {
+            return;
+        }
         poses[0] = Isometry3::identity();
-        for (i, step) in self.steps.iter().enumerate() {
-            let world_from_joint = poses[step.parent] * step.parent_from_joint;
-            poses[i + 1] = match step.motion {
-                Motion::Fixed => world_from_joint,
+        for (i, step) in self.steps[..links - 1].iter().enumerate() {
+            // parent_from_link first: it does not depend on the parent's pose, so only one
+            // isometry product per joint is on the chain from the root.
+            let fixed = step.parent_from_joint;
+            let parent_from_link = match step.motion {
+                Motion::Fixed => fixed,
                 Motion::RevoluteZ {
                     var,
                     multiplier,
                     offset,
                 } => {
-                    // q * (cos(a/2), 0, 0, sin(a/2)), written out.
+                    // fixed * (cos(a/2), 0, 0, sin(a/2)), written out.
                     let (s, c) = crate::trig::sin_cos(0.5 * (multiplier * q[var] + offset));
-                    let p = world_from_joint.rotation.quaternion();
+                    let p = fixed.rotation.quaternion();
                     let r = nalgebra::Quaternion::new(
                         p.w * c - p.k * s,
                         p.i * c + p.j * s,
                         p.j * c - p.i * s,
                         p.k * c + p.w * s,
                     );
-                    Isometry3::from_parts(
-                        world_from_joint.translation,
-                        UnitQuaternion::new_unchecked(r),
-                    )
+                    Isometry3::from_parts(fixed.translation, UnitQuaternion::new_unchecked(r))
                 }
                 Motion::Revolute {
                     axis,
@@ -65,10 +75,7 @@ impl Robot {
                         axis.y * s,
                         axis.z * s,
                     ));
-                    Isometry3::from_parts(
-                        world_from_joint.translation,
-                        world_from_joint.rotation * r,
-                    )
+                    Isometry3::from_parts(fixed.translation, fixed.rotation * r)
                 }
                 Motion::Prismatic {
                     axis,
@@ -77,9 +84,10 @@ impl Robot {
                     offset,
                 } => {
                     let d = multiplier * q[var] + offset;
-                    world_from_joint * Translation3::from(axis.into_inner() * d)
+                    fixed * Translation3::from(axis.into_inner() * d)
                 }
             };
+            poses[i + 1] = poses[step.parent] * parent_from_link;
         }
     }
 

@@ -43,8 +43,9 @@ pub struct PlannerConfig {
     pub nearest: NearestNeighborKind,
     /// When an edge is rejected, advance the tree to the last valid state the motion validator
     /// reports ([`MotionValidator::check_motion_last_valid`]) if that is at least
-    /// [`MIN_ADVANCE`] of the edge. Pays off with long `range`s and a validator that reports a
-    /// certified prefix at no extra cost (the collision crate's certified check). Default false.
+    /// [`MIN_ADVANCE`] of the edge ([`RrtConnect`]'s connection stops there: the straight way
+    /// on is blocked). Pays off with long `range`s and a validator that reports a certified
+    /// prefix at no extra cost (the collision crate's certified check). Default false.
     pub advance_to_last_valid: bool,
 }
 
@@ -242,6 +243,9 @@ where
 enum Extend {
     Trapped,
     Advanced(usize),
+    /// Advanced to the last valid state of a rejected edge: the rest of the way to the target
+    /// is known to be blocked.
+    Blocked(usize),
     Reached(usize),
 }
 
@@ -325,7 +329,7 @@ where
         };
     }
     if lv.fraction >= MIN_ADVANCE {
-        return Extend::Advanced(tree.add(space, last_valid, Some(near)));
+        return Extend::Blocked(tree.add(space, last_valid, Some(near)));
     }
     Extend::Trapped
 }
@@ -443,7 +447,7 @@ impl Rrt {
                 &mut self.scratch,
             ) {
                 Extend::Trapped => continue,
-                Extend::Advanced(i) | Extend::Reached(i) => i,
+                Extend::Advanced(i) | Extend::Blocked(i) | Extend::Reached(i) => i,
             };
             let dg = space.distance(tree.state(new), goal);
             let last = if dg == 0.0 {
@@ -590,7 +594,7 @@ impl RrtConnect {
                     a_is_start = !a_is_start;
                     continue;
                 }
-                Extend::Advanced(i) | Extend::Reached(i) => i,
+                Extend::Advanced(i) | Extend::Blocked(i) | Extend::Reached(i) => i,
             };
             self.target.copy_from_slice(ta.state(new_a));
             // connect: from b's nearest vertex, step towards the target until reached or trapped
@@ -608,7 +612,8 @@ impl RrtConnect {
                     self.config.advance_to_last_valid,
                     &mut self.scratch,
                 ) {
-                    Extend::Trapped => break None,
+                    // the straight way on to the target runs into what blocked this edge
+                    Extend::Trapped | Extend::Blocked(_) => break None,
                     Extend::Reached(i) => break Some(i),
                     Extend::Advanced(i) => {
                         cur = i;
