@@ -2,7 +2,10 @@
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
-use veer_kinematics::{JointKind, Robot};
+use veer_kinematics::{JointKind, Lanes, PoseLanes, Robot};
+
+/// States the certified motion check evaluates at once, on vector lanes.
+const LANES: usize = 4;
 
 use crate::model::check_spheres;
 use crate::{
@@ -51,6 +54,14 @@ pub struct Scratch {
     stack: Vec<(f64, usize, f64, usize)>,
     /// Which constraints (links, then pairs) the next state evaluates.
     need: Vec<bool>,
+    /// Rates of the constraints of the motion being checked, and their inverses.
+    rates: Vec<f64>,
+    inverse_rates: Vec<f64>,
+    /// [`Scratch::need`] of each lane of a batch of states.
+    lane_need: Vec<bool>,
+    /// Joint values and link poses of a batch of states.
+    lane_q: Vec<Lanes<LANES>>,
+    lane_poses: Vec<PoseLanes<LANES>>,
     end: EndState,
 }
 
@@ -284,6 +295,11 @@ impl ArmChecker {
             values: Vec::new(),
             stack: Vec::new(),
             need: Vec::new(),
+            rates: Vec::new(),
+            inverse_rates: Vec::new(),
+            lane_need: Vec::new(),
+            lane_q: Vec::new(),
+            lane_poses: Vec::new(),
             end: EndState::default(),
         }
     }
@@ -555,6 +571,82 @@ impl ArmChecker {
         Ok(ok.then_some(base))
     }
 
+    /// [`Self::eval_state`] of `n <= LANES` interior states `q(s[k])` at once (lanes `n..` repeat
+    /// the last), each evaluating the constraints marked in its row of `scratch.lane_need`, into
+    /// new arena slots (`bases`). `Err(k)`: state `k` is the first invalid one.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn eval_lanes(
+        &self,
+        q0: &[f64],
+        q1: &[f64],
+        s: &[f64; LANES],
+        n: usize,
+        spheres: &[Sphere],
+        scratch: &mut Scratch,
+        bases: &mut [usize; LANES],
+    ) -> Result<std::result::Result<(), usize>> {
+        let nl = self.model.num_links();
+        let np = self.num_pairs();
+        let nk = nl + np;
+        let need = &scratch.lane_need[..n * nk];
+        let needed = |k: usize| (0..n).any(|lane| need[lane * nk + k]);
+        let mut deepest = (0..nl).rev().find(|&l| needed(l)).unwrap_or(0);
+        for (k, &(a, b)) in self.pairs[..np].iter().enumerate() {
+            if needed(nl + k) {
+                deepest = deepest.max(a).max(b);
+            }
+        }
+        scratch.lane_q.clear();
+        scratch
+            .lane_q
+            .extend(q0.iter().zip(q1).map(|(a, b)| s.map(|s| a + (b - a) * s)));
+        scratch.lane_poses.resize(nl, PoseLanes::IDENTITY);
+        self.robot
+            .fk_lanes_unchecked(&scratch.lane_q, &mut scratch.lane_poses, deepest + 1);
+        for b in bases[..n].iter_mut() {
+            *b = scratch.values.len();
+            scratch.values.resize(*b + nk, f64::INFINITY);
+        }
+        let margin = self.config.margin_m;
+        for l in 0..nl {
+            if !needed(l) {
+                continue;
+            }
+            let d = self
+                .model
+                .link_min_lanes(&scratch.lane_poses[l], l, spheres);
+            for lane in 0..n {
+                if scratch.lane_need[lane * nk + l] {
+                    scratch.values[bases[lane] + l] = d[lane] - margin;
+                }
+            }
+        }
+        if np > 0 && (nl..nk).any(needed) {
+            for (lane, &base) in bases[..n].iter().enumerate() {
+                for (p, pl) in scratch.poses[..=deepest]
+                    .iter_mut()
+                    .zip(&scratch.lane_poses)
+                {
+                    *p = pl.lane(lane);
+                }
+                for (k, &(a, b)) in self.pairs.iter().enumerate() {
+                    if scratch.lane_need[lane * nk + nl + k] {
+                        let d = self.model.link_pair_lower_or_exact(&scratch.poses, a, b)?
+                            - self.config.self_margin_m;
+                        scratch.values[base + nl + k] = d;
+                    }
+                }
+            }
+        }
+        for (lane, b) in bases[..n].iter().enumerate() {
+            if !scratch.values[*b..*b + nk].iter().all(|v| *v > 0.0) {
+                return Ok(Err(lane));
+            }
+        }
+        Ok(Ok(()))
+    }
+
     /// Checked link pairs (0 without self-collision).
     fn num_pairs(&self) -> usize {
         if self.config.self_collision {
@@ -586,23 +678,41 @@ impl ArmChecker {
         }
         let nl = self.model.num_links();
         let dof = self.robot.dof();
-        // Rates per unit of s.
-        let mut rates = [0.0f64; 64];
-        let use_stack_rates = nl <= rates.len();
-        let mut rates_vec = Vec::new();
-        let rates: &mut [f64] = if use_stack_rates {
-            &mut rates[..nl]
-        } else {
-            rates_vec.resize(nl, 0.0);
-            &mut rates_vec
-        };
-        for (l, r) in rates.iter_mut().enumerate() {
-            *r = self.rates[l * dof..(l + 1) * dof]
+        let np = self.num_pairs();
+        // Rates per unit of s of the links, then of the pairs, and their inverses.
+        let mut rates = std::mem::take(&mut scratch.rates);
+        rates.clear();
+        rates.extend((0..nl).map(|l| {
+            self.rates[l * dof..(l + 1) * dof]
                 .iter()
                 .zip(q0.iter().zip(q1))
                 .map(|(k, (a, b))| k * (b - a).abs())
-                .sum();
+                .sum::<f64>()
+        }));
+        for &(a, b) in &self.pairs[..np] {
+            rates.push(rates[a] + rates[b]);
         }
+        let mut inverse = std::mem::take(&mut scratch.inverse_rates);
+        inverse.clear();
+        inverse.extend(rates.iter().map(|r| 1.0 / r));
+        let result = self.certify(q0, q1, spheres, &rates, &inverse, scratch);
+        scratch.rates = rates;
+        scratch.inverse_rates = inverse;
+        result
+    }
+
+    /// The bisection of [`Self::check_motion_certified`], with the constraints' rates (links,
+    /// then pairs) and their inverses.
+    fn certify(
+        &self,
+        q0: &[f64],
+        q1: &[f64],
+        spheres: &[Sphere],
+        rates: &[f64],
+        inverse: &[f64],
+        scratch: &mut Scratch,
+    ) -> Result<MotionCheck> {
+        let nl = self.model.num_links();
         let np = self.num_pairs();
         scratch.values.clear();
         scratch.stack.clear();
@@ -645,26 +755,55 @@ impl ArmChecker {
         }
         let mut certified = 0.0;
         scratch.stack.push((0.0, i0, 1.0, i1));
-        while let Some((sa, ia, sb, ib)) = scratch.stack.pop() {
-            let ds = sb - sa;
-            let vals = &scratch.values;
-            // Each end's clearance covers clearance / rate of the interval; where the two
-            // coverages leave a gap for some constraint, the interval is split in that gap, and
-            // the new state evaluates those constraints only.
-            let mut gap = Gap::default();
-            let need = &mut scratch.need;
-            for l in 0..nl {
-                need[l] = gap.add(rates[l], vals[ia + l], vals[ib + l], ds);
+        let nk = nl + np;
+        scratch.lane_need.resize(LANES * nk, false);
+        // Up to LANES intervals at a time, leftmost first, each split by one new state; the new
+        // states are evaluated together, on vector lanes.
+        let mut batch = [(0.0, 0, 0.0, 0, 0.0); LANES];
+        // The first colliding state found: the motion is invalid, and the intervals before it
+        // are still certified, so that the valid prefix is as long as one state at a time finds.
+        let mut collision: Option<f64> = None;
+        loop {
+            let mut n = 0;
+            while n < LANES {
+                let Some((sa, ia, sb, ib)) = scratch.stack.pop() else {
+                    break;
+                };
+                if collision.is_some_and(|f| sa >= f) {
+                    // this and the rest of the stack lie past the collision
+                    scratch.stack.clear();
+                    break;
+                }
+                let ds = sb - sa;
+                let vals = &scratch.values;
+                // Each end's clearance covers clearance / rate of the interval; where the two
+                // coverages leave a gap for some constraint, the interval is split in that gap,
+                // and the new state evaluates those constraints only.
+                let mut gap = Gap::default();
+                let need = &mut scratch.lane_need[n * nk..(n + 1) * nk];
+                for (k, need) in need.iter_mut().enumerate() {
+                    *need = gap.add(rates[k], inverse[k], vals[ia + k], vals[ib + k], ds);
+                }
+                match gap.range {
+                    // all of [0, sb] is certified when this is the leftmost open interval
+                    None if n == 0 => certified = sb,
+                    None => {}
+                    Some((from, to)) => {
+                        // The middle of the gap, kept off the ends so that both parts shrink.
+                        let sm = sa + (0.5 * (from + to)).clamp(0.125 * ds, 0.875 * ds);
+                        batch[n] = (sa, ia, sb, ib, sm);
+                        n += 1;
+                    }
+                }
             }
-            for (k, &(a, b)) in self.pairs[..np].iter().enumerate() {
-                let (ca, cb) = (vals[ia + nl + k], vals[ib + nl + k]);
-                need[nl + k] = gap.add(rates[a] + rates[b], ca, cb, ds);
+            if n == 0 {
+                break;
             }
-            let Some((from, to)) = gap.range else {
-                certified = sb;
-                continue;
-            };
-            if states >= self.config.max_certified_states {
+            let room = self.config.max_certified_states.saturating_sub(states);
+            if let (0, Some(f)) = (room, collision) {
+                return Ok(invalid(f, certified, states));
+            }
+            if room == 0 {
                 return Ok(MotionCheck {
                     status: MotionStatus::Undecided,
                     collision_fraction: None,
@@ -672,15 +811,35 @@ impl ArmChecker {
                     states_checked: states,
                 });
             }
-            // The middle of the gap, kept off the ends so that both parts shrink.
-            let sm = sa + (0.5 * (from + to)).clamp(0.125 * ds, 0.875 * ds);
-            states += 1;
-            let Some(im) = self.eval_state(q0, q1, sm, None, rates, spheres, scratch)? else {
-                return Ok(invalid(sm, certified, states));
-            };
-            // Left half popped first, so the certified prefix grows from s = 0.
-            scratch.stack.push((sm, im, sb, ib));
-            scratch.stack.push((sa, ia, sm, im));
+            if n > room {
+                for &(sa, ia, sb, ib, _) in batch[room..n].iter().rev() {
+                    scratch.stack.push((sa, ia, sb, ib));
+                }
+                n = room;
+            }
+            states += n;
+            let mut bases = [0; LANES];
+            let s: [f64; LANES] = std::array::from_fn(|k| batch[k.min(n - 1)].4);
+            let evaluated = on_wide_lanes(
+                #[inline(always)]
+                || self.eval_lanes(q0, q1, &s, n, spheres, scratch, &mut bases),
+            );
+            if let Err(k) = evaluated? {
+                if k == 0 {
+                    return Ok(invalid(s[0], certified, states));
+                }
+                // go on with the intervals before the collision only
+                collision = Some(s[k]);
+                n = k;
+            }
+            // Left halves popped first, so the certified prefix grows from s = 0.
+            for (&(sa, ia, sb, ib, sm), &im) in batch[..n].iter().zip(&bases).rev() {
+                scratch.stack.push((sm, im, sb, ib));
+                scratch.stack.push((sa, ia, sm, im));
+            }
+        }
+        if let Some(f) = collision {
+            return Ok(invalid(f, certified, states));
         }
         scratch
             .end
@@ -702,16 +861,15 @@ struct Gap {
 }
 
 impl Gap {
-    /// A constraint whose value changes by at most `rate` per unit of s, with values `ca` and
-    /// `cb` at the ends of an interval of length `ds`: the ends cover `ca / rate` and
-    /// `cb / rate` of it.
-    /// Returns whether it leaves a gap.
+    /// A constraint whose value changes by at most `rate` (`1 / inverse`) per unit of s, with
+    /// values `ca` and `cb` at the ends of an interval of length `ds`: the ends cover
+    /// `ca / rate` and `cb / rate` of it. Returns whether it leaves a gap.
     #[inline]
-    fn add(&mut self, rate: f64, ca: f64, cb: f64, ds: f64) -> bool {
+    fn add(&mut self, rate: f64, inverse: f64, ca: f64, cb: f64, ds: f64) -> bool {
         if rate * ds < ca + cb {
             return false;
         }
-        let (from, to) = (ca / rate, ds - cb / rate);
+        let (from, to) = (ca * inverse, ds - cb * inverse);
         self.range = Some(match self.range {
             None => (from, to),
             Some((f, t)) => (f.min(from), t.max(to)),
@@ -803,4 +961,25 @@ fn displacement_rates(robot: &Robot, model: &RobotCollisionModel) -> Vec<f64> {
         }
     }
     rates
+}
+
+/// Runs `f` compiled for AVX2 where the CPU has it (the closure is inlined into a function with
+/// that target feature), else as built: the lanes of [`ArmChecker::eval_lanes`] then fill 256-bit
+/// registers. The arithmetic is the same (Rust never fuses float operations), so are the bits.
+#[allow(unsafe_code)]
+#[inline(always)]
+fn on_wide_lanes<R>(f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        return unsafe { avx2(f) };
+    }
+    f()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+unsafe fn avx2<R>(f: impl FnOnce() -> R) -> R {
+    f()
 }

@@ -5,7 +5,7 @@ use parry3d_f64::math::Pose;
 use parry3d_f64::query;
 use parry3d_f64::shape::Ball;
 use serde::{Deserialize, Serialize};
-use veer_kinematics::{Geometry, Robot};
+use veer_kinematics::{Geometry, Lanes, PoseLanes, Robot};
 
 use crate::shape::{CollisionShape, bounding_sphere_of_spheres};
 use crate::{CollisionError, Result, Sphere, convert, mesh};
@@ -477,6 +477,28 @@ impl RobotCollisionModel {
             }
             out[l] = best;
         }
+    }
+
+    /// Minimum signed distance of link `l` to any of `spheres` (m) in each of `L` poses of it
+    /// (`+inf` without shapes or spheres).
+    #[inline(always)]
+    pub(crate) fn link_min_lanes<const L: usize>(
+        &self,
+        pose: &PoseLanes<L>,
+        l: usize,
+        spheres: &[Sphere],
+    ) -> Lanes<L> {
+        let mut best = [f64::INFINITY; L];
+        for s in spheres {
+            let p = pose.inverse_transform_point(&s.center_m);
+            for shape in &self.links[l].shapes {
+                let d = shape.signed_distance_lanes(&p);
+                for k in 0..L {
+                    best[k] = best[k].min(d[k] - s.radius_m);
+                }
+            }
+        }
+        best
     }
 
     /// The paper's collision rule (eq. 11): is the minimum signed distance to any sphere below `margin_m`?

@@ -4,6 +4,8 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d_f64::math::Pose;
 use parry3d_f64::shape::SharedShape;
 
+use veer_kinematics::Lanes;
+
 use crate::convert;
 
 /// The geometry of one collision shape, in its link's frame (metres).
@@ -271,6 +273,52 @@ impl CollisionShape {
         }
     }
 
+    /// [`Self::signed_distance_to_point`] of `L` points at once (`p[axis][lane]`, link frame):
+    /// spheres, capsules and cylinders on vector lanes, other shapes lane by lane.
+    #[inline(always)]
+    pub(crate) fn signed_distance_lanes<const L: usize>(&self, p: &[Lanes<L>; 3]) -> Lanes<L> {
+        match &self.kind {
+            ShapeKind::Sphere {
+                center_m: c,
+                radius_m,
+            } => std::array::from_fn(|k| {
+                let (x, y, z) = (p[0][k] - c.x, p[1][k] - c.y, p[2][k] - c.z);
+                (x * x + y * y + z * z).sqrt() - radius_m
+            }),
+            ShapeKind::Capsule { a_m, b_m, radius_m } => {
+                let ab = b_m - a_m;
+                std::array::from_fn(|k| {
+                    let (x, y, z) = (p[0][k] - a_m.x, p[1][k] - a_m.y, p[2][k] - a_m.z);
+                    let t = ((x * ab.x + y * ab.y + z * ab.z) * self.inv_length_sq).clamp(0.0, 1.0);
+                    let (dx, dy, dz) = (x - ab.x * t, y - ab.y * t, z - ab.z * t);
+                    (dx * dx + dy * dy + dz * dz).sqrt() - radius_m
+                })
+            }
+            ShapeKind::Cylinder {
+                link_from_shape,
+                radius_m,
+                half_length_m,
+            } => {
+                // the points in the cylinder's frame: R^T (p - t)
+                let m = link_from_shape.rotation.to_rotation_matrix().into_inner();
+                let t = link_from_shape.translation.vector;
+                std::array::from_fn(|k| {
+                    let (x, y, z) = (p[0][k] - t.x, p[1][k] - t.y, p[2][k] - t.z);
+                    let lx = m[(0, 0)] * x + m[(1, 0)] * y + m[(2, 0)] * z;
+                    let ly = m[(0, 1)] * x + m[(1, 1)] * y + m[(2, 1)] * z;
+                    let lz = m[(0, 2)] * x + m[(1, 2)] * y + m[(2, 2)] * z;
+                    let dx = (lx * lx + ly * ly).sqrt() - radius_m;
+                    let dz = lz.abs() - half_length_m;
+                    let (ox, oz) = (dx.max(0.0), dz.max(0.0));
+                    dx.max(dz).min(0.0) + (ox * ox + oz * oz).sqrt()
+                })
+            }
+            _ => std::array::from_fn(|k| {
+                self.signed_distance_other(&Point3::new(p[0][k], p[1][k], p[2][k]))
+            }),
+        }
+    }
+
     /// [`Self::signed_distance_to_point`] of the other shapes.
     #[inline(never)]
     fn signed_distance_other(&self, p: &Point3<f64>) -> f64 {
@@ -462,4 +510,49 @@ pub(crate) fn bounding_sphere_of_spheres(spheres: &[(Point3<f64>, f64)]) -> (Poi
         .map(|(c, r)| (c - center).norm() + r)
         .fold(0.0, f64::max);
     (center, radius)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The lanes give every shape's signed distance as the one-point query does, at points
+    /// inside, outside and on every side.
+    #[test]
+    fn lanes_match_one_point_at_a_time() {
+        let pose = Isometry3::new(Vector3::new(0.1, -0.2, 0.3), Vector3::new(0.4, -0.7, 0.2));
+        let cube: Vec<Point3<f64>> = (0..8)
+            .map(|k| Point3::new((k & 1) as f64, ((k >> 1) & 1) as f64, (k >> 2) as f64) * 0.2)
+            .collect();
+        let shapes = [
+            CollisionShape::sphere(Point3::new(0.1, 0.0, -0.1), 0.15),
+            CollisionShape::capsule(
+                Point3::new(0.0, 0.0, 0.0),
+                Point3::new(0.1, 0.3, -0.2),
+                0.08,
+            ),
+            CollisionShape::capsule(Point3::new(0.1, 0.1, 0.1), Point3::new(0.1, 0.1, 0.1), 0.05),
+            CollisionShape::cylinder(pose, 0.1, 0.4),
+            CollisionShape::cuboid(pose, Vector3::new(0.2, 0.3, 0.1)),
+            CollisionShape::convex_hull(pose, &cube).unwrap(),
+        ];
+        for shape in &shapes {
+            for i in 0..300 {
+                let p: [[f64; 4]; 3] = std::array::from_fn(|axis| {
+                    std::array::from_fn(|k| 0.6 * ((7 * i + 3 * k + 11 * axis) as f64 * 0.37).sin())
+                });
+                let got = shape.signed_distance_lanes(&p);
+                for k in 0..4 {
+                    let want =
+                        shape.signed_distance_to_point(&Point3::new(p[0][k], p[1][k], p[2][k]));
+                    assert!(
+                        (got[k] - want).abs() < 1e-12,
+                        "{:?}: {} vs {want}",
+                        shape.kind(),
+                        got[k]
+                    );
+                }
+            }
+        }
+    }
 }

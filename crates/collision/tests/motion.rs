@@ -71,14 +71,17 @@ fn certified_check_accepts_free_motion_and_is_sound_against_dense_sampling() {
         Sphere::new(Point3::new(-0.4, -0.4, 0.9), 0.12),
     ];
     let mut n_valid = 0;
+    let mut n_invalid = 0;
     let mut n_undecided = 0;
-    for k in 0..40 {
+    // short motions, then long ones (more of them collide part of the way)
+    for k in 0..80 {
         let a = k as f64 * 0.37;
+        let step = if k < 40 { 0.5 } else { 1.5 };
         let q0: Vec<f64> = (0..7).map(|j| 0.8 * ((a + j as f64).sin())).collect();
         let q1: Vec<f64> = q0
             .iter()
             .enumerate()
-            .map(|(j, v)| v + 0.5 * ((a * 1.3 + j as f64).cos()))
+            .map(|(j, v)| v + step * ((a * 1.3 + j as f64).cos()))
             .collect();
         let c = checker
             .check_motion_certified(&q0, &q1, &spheres, &mut scratch)
@@ -95,10 +98,41 @@ fn certified_check_accepts_free_motion_and_is_sound_against_dense_sampling() {
                 );
             }
             MotionStatus::Undecided => n_undecided += 1,
-            _ => {}
+            _ => {
+                // the certified prefix is free, the reported state collides
+                if c.collision_fraction == Some(0.0) {
+                    continue; // the start collides
+                }
+                n_invalid += 1;
+                let f = c.collision_fraction.unwrap();
+                let at = |s: f64| -> Vec<f64> {
+                    q0.iter().zip(&q1).map(|(a, b)| a + (b - a) * s).collect()
+                };
+                assert!(
+                    !checker.is_valid(&at(f), &spheres, &mut scratch).unwrap(),
+                    "{k}"
+                );
+                assert!(c.certified_fraction <= f, "{k}");
+                let prefix = checker
+                    .check_motion_discrete(
+                        &q0,
+                        &at(c.certified_fraction),
+                        &spheres,
+                        1e-3,
+                        &mut scratch,
+                    )
+                    .unwrap();
+                assert!(
+                    prefix.is_valid(),
+                    "certified prefix collides: {k} {c:?} {prefix:?}"
+                );
+            }
         }
     }
-    assert!(n_valid > 5, "{n_valid}");
+    assert!(
+        n_valid > 5 && n_invalid > 5,
+        "{n_valid} valid, {n_invalid} invalid"
+    );
     assert_eq!(n_undecided, 0);
 }
 

@@ -6,6 +6,7 @@
 //!   mimic joints (`multiplier * leader + offset`), any tree (branches allowed).
 //! - [`Robot::fk`]: `world_from_link` of every link, no allocation; [`Robot::fk_vec`],
 //!   [`Robot::link_pose`] as conveniences.
+//! - [`Robot::fk_lanes_unchecked`]: FK of several configurations at once, on vector lanes.
 //! - [`Robot::jacobian_from_poses`]: world-aligned geometric Jacobian of any point of any link.
 //! - [`Robot::ik`]: damped least squares (Levenberg–Marquardt) within limits, seeded restarts.
 //! - Joint-limit helpers: [`Robot::clamp_q`], [`Robot::check_limits`], [`Robot::sample_q`].
@@ -23,12 +24,14 @@ mod error;
 mod fk;
 mod ik;
 mod jacobian;
+mod lanes;
 mod limits;
 mod robot;
 mod trig;
 
 pub use error::{KinematicsError, Result};
 pub use ik::{IkConfig, IkSolution, IkTarget};
+pub use lanes::{Lanes, PoseLanes};
 pub use robot::{
     Geometry, Joint, JointKind, JointLimits, KUKA_IIWA_URDF, Link, Mimic, Robot, Shape,
 };

@@ -64,6 +64,37 @@ pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
     }
 }
 
+/// [`sin_cos`] of every lane, without branches (the same bits, lane by lane): the quadrant comes
+/// from the low mantissa bits of the rounded quotient, and selects by masks.
+#[inline(always)]
+pub(crate) fn sin_cos_lanes<const L: usize>(x: &[f64; L]) -> ([f64; L], [f64; L]) {
+    if x.iter().any(|x| x.is_nan() || x.abs() > REDUCE_MAX) {
+        let mut s = [0.0; L];
+        let mut c = [0.0; L];
+        for k in 0..L {
+            (s[k], c[k]) = sin_cos(x[k]);
+        }
+        return (s, c);
+    }
+    let mut sin = [0.0; L];
+    let mut cos = [0.0; L];
+    for k in 0..L {
+        let big = x[k] * FRAC_2_PI + ROUNDER;
+        let n = big - ROUNDER;
+        // `big`'s mantissa holds 2^51 + n, so its two low bits are n mod 4
+        let quadrant = big.to_bits() & 3;
+        let r = (x[k] - n * PIO2_HI) - n * PIO2_LO;
+        let (s, c) = kernel(r);
+        let swap = quadrant & 1 != 0;
+        let (s, c) = (if swap { c } else { s }, if swap { s } else { c });
+        let sign_sin = (quadrant >> 1) << 63;
+        let sign_cos = (((quadrant + 1) >> 1) & 1) << 63;
+        sin[k] = f64::from_bits(s.to_bits() ^ sign_sin);
+        cos[k] = f64::from_bits(c.to_bits() ^ sign_cos);
+    }
+    (sin, cos)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -81,6 +112,29 @@ mod tests {
             worst = worst.max((s - es).abs()).max((c - ec).abs());
         }
         assert!(worst <= 2.5e-16, "worst error {worst:e}");
+    }
+
+    /// The lane version gives the scalar version's bits.
+    #[test]
+    fn lanes_match_scalar_bits() {
+        for i in 0..20_000 {
+            let x: [f64; 4] = std::array::from_fn(|k| -40.0 + (4 * i + k) as f64 * 0.001_000_7);
+            let (s, c) = sin_cos_lanes(&x);
+            for k in 0..4 {
+                let (es, ec) = sin_cos(x[k]);
+                assert_eq!(
+                    (s[k].to_bits(), c[k].to_bits()),
+                    (es.to_bits(), ec.to_bits()),
+                    "{}",
+                    x[k]
+                );
+            }
+        }
+        let odd = [f64::NAN, 1.0e7, 0.5, -0.5];
+        let (s, c) = sin_cos_lanes(&odd);
+        assert!(s[0].is_nan() && c[0].is_nan());
+        assert_eq!((s[1], c[1]), 1.0e7f64.sin_cos());
+        assert_eq!((s[2], c[2]), sin_cos(0.5));
     }
 
     #[test]

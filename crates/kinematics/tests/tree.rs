@@ -138,3 +138,52 @@ fn mimic_columns_add_to_their_leader() {
     // The spin joint is not an ancestor of the finger.
     assert!(jac.column(2).iter().all(|v| *v == 0.0));
 }
+
+/// FK on lanes gives every lane the pose the one-configuration FK gives it, on a tree with every
+/// kind of joint and on the iiwa, including a partial FK of the first links.
+#[test]
+fn fk_on_lanes_matches_fk_per_configuration() {
+    use veer_kinematics::PoseLanes;
+    for robot in [Robot::from_urdf_str(GRIPPER).unwrap(), Robot::kuka_iiwa()] {
+        let dof = robot.dof();
+        let n = robot.num_links();
+        let qs: Vec<Vec<f64>> = (0..4)
+            .map(|k| {
+                (0..dof)
+                    .map(|v| 0.03 * (1.0 + ((3 * k + 5 * v) as f64 * 0.7).sin()))
+                    .collect()
+            })
+            .collect();
+        let lanes: Vec<[f64; 4]> = (0..dof)
+            .map(|v| std::array::from_fn(|k| qs[k][v]))
+            .collect();
+        let mut poses = vec![PoseLanes::<4>::IDENTITY; n];
+        robot.fk_lanes_unchecked(&lanes, &mut poses, n);
+        for (k, q) in qs.iter().enumerate() {
+            let want = robot.fk_vec(q).unwrap();
+            for (l, w) in want.iter().enumerate() {
+                let got = poses[l].lane(k);
+                assert!(
+                    (got.translation.vector - w.translation.vector).norm() < 1e-14
+                        && got.rotation.angle_to(&w.rotation) < 1e-7,
+                    "{} link {l} lane {k}: {got} vs {w}",
+                    robot.name()
+                );
+                let p = Point3::new(0.1, -0.2, 0.3);
+                let back = poses[l].inverse_transform_point(&(w * p));
+                let back = Vector3::new(back[0][k], back[1][k], back[2][k]);
+                assert!(close(back, p.coords), "{back} vs {p}");
+                let fwd = poses[l].transform_point(&p);
+                assert!(close(
+                    Vector3::new(fwd[0][k], fwd[1][k], fwd[2][k]),
+                    (w * p).coords
+                ));
+            }
+        }
+        // only the first two links: the others are left alone
+        let mut partial = vec![PoseLanes::<4>::IDENTITY; n];
+        robot.fk_lanes_unchecked(&lanes, &mut partial, 2);
+        assert_eq!(partial[..2], poses[..2]);
+        assert!(partial[2..].iter().all(|p| *p == PoseLanes::IDENTITY));
+    }
+}

@@ -11,7 +11,8 @@
 //!
 //! Each criterion iteration plans one problem (cycling through the set, a new seed each time), so
 //! the reported time is the mean per plan: a few seeds of the hardest problem (16) take thousands
-//! of iterations, so compare the medians of the summary too. Before measuring, a summary with the median and p95 per
+//! of iterations, so compare the medians of the summary too. Before measuring, a summary (plans
+//! timed back to back, as criterion runs them; paths re-checked afterwards) with the median and p95 per
 //! plan, checks per plan, solved counts, dense re-check failures (0.01 rad) and the share of time
 //! spent in collision checking is printed to stderr (`PLAN_SEEDS`, `PLAN_VERBOSE=1` for one line
 //! per plan; `PLAN_PROBLEM=i` plans problem `i` only; `PLAN_RANGE`, `PLAN_ADVANCE`,
@@ -262,6 +263,18 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
     v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
+/// How many of the `(problem, path)` pairs collide when re-checked densely (0.01 rad) by the
+/// independent checker: after all plans, so that the timed plans run back to back.
+fn unsafe_paths(robot: &Robot, problems: &[Problem], paths: &[(usize, Vec<Vec<f64>>)]) -> u64 {
+    paths
+        .iter()
+        .filter(|(i, path)| {
+            let mut ind = IiwaChecker::new(robot.clone(), problems[*i].spheres.clone());
+            dense_check(&mut ind, path, 0.01).is_some()
+        })
+        .count() as u64
+}
+
 fn summary(robot: &Robot, problems: &[Problem], ours: &mut Ours, peers: &[PeerChecker]) {
     let lower = robot.lower_limits();
     let upper = robot.upper_limits();
@@ -329,7 +342,8 @@ fn summary(robot: &Robot, problems: &[Problem], ours: &mut Ours, peers: &[PeerCh
         ("ours (veer-rrt + our check)", false),
         ("ours (per-link certified edges)", true),
     ] {
-        let (mut times, mut checks, mut solved, mut bad) = (Vec::new(), Vec::new(), 0, 0);
+        let (mut times, mut checks, mut solved, mut paths) =
+            (Vec::new(), Vec::new(), 0, Vec::new());
         for s in 0..seeds {
             for (i, p) in problems.iter().enumerate() {
                 if skip(i) {
@@ -348,6 +362,7 @@ fn summary(robot: &Robot, problems: &[Problem], ours: &mut Ours, peers: &[PeerCh
                     // the per-link validator's states are not seen by the planner's counter
                     let states = ours.arm_motions[i].states - before;
                     checks.push((sol.stats.validity_checks + states) as f64);
+                    paths.push((i, sol.path.to_vecs()));
                     if verbose {
                         eprintln!(
                             "  {label} problem {i:>2} seed {s}: {:.1} us, {} iterations, trees {}+{}, \
@@ -361,11 +376,10 @@ fn summary(robot: &Robot, problems: &[Problem], ours: &mut Ours, peers: &[PeerCh
                             sol.stats.validity_checks
                         );
                     }
-                    let mut ind = IiwaChecker::new(robot.clone(), p.spheres.clone());
-                    bad += dense_check(&mut ind, &sol.path.to_vecs(), 0.01).is_some() as u64;
                 }
             }
         }
+        let bad = unsafe_paths(robot, problems, &paths);
         report(label, &mut times, &mut checks, solved, bad, ours_check_s);
     }
 
@@ -373,7 +387,8 @@ fn summary(robot: &Robot, problems: &[Problem], ours: &mut Ours, peers: &[PeerCh
         ("rrt crate + k + parry", false),
         ("rrt crate + our check", true),
     ] {
-        let (mut times, mut checks, mut solved, mut bad) = (Vec::new(), Vec::new(), 0, 0);
+        let (mut times, mut checks, mut solved, mut paths) =
+            (Vec::new(), Vec::new(), 0, Vec::new());
         for s in 0..seeds {
             for (i, p) in problems.iter().enumerate() {
                 if skip(i) {
@@ -397,11 +412,11 @@ fn summary(robot: &Robot, problems: &[Problem], ours: &mut Ours, peers: &[PeerCh
                 if let Some(path) = path {
                     solved += 1;
                     checks.push(count.get() as f64);
-                    let mut ind = IiwaChecker::new(robot.clone(), p.spheres.clone());
-                    bad += dense_check(&mut ind, &path, 0.01).is_some() as u64;
+                    paths.push((i, path));
                 }
             }
         }
+        let bad = unsafe_paths(robot, problems, &paths);
         report(
             label,
             &mut times,

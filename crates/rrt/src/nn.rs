@@ -107,14 +107,26 @@ pub struct KdTree {
     nodes: Vec<KdNode>,
     root: u32,
     next_rebuild: usize,
-    stack: Vec<(u32, f64)>,
-    /// Per stack entry, the query's gap to the entry's cell along each axis (`d` values each),
-    /// for spaces whose axis gaps add in squares.
+    stack: Vec<Visit>,
+    /// The query's gap to the current cell along each axis, for spaces whose axis gaps add in
+    /// squares (kept in place: entries set one axis, and a restore entry undoes it).
     gaps: Vec<f64>,
-    /// The popped entry's gaps.
-    cur: Vec<f64>,
     order: Vec<u32>,
 }
+
+/// An entry of [`KdTree`]'s search stack: visit `node` (whose cell's bound is `lb_sq`), first
+/// setting the gap along `axis` to `gap` (no axis: [`NONE`]); or, for `node == RESTORE`, set the
+/// gap along `axis` back to `gap`.
+#[derive(Debug, Clone, Copy)]
+struct Visit {
+    node: u32,
+    axis: u32,
+    lb_sq: f64,
+    gap: f64,
+}
+
+/// [`Visit::node`] of an entry that restores a gap.
+const RESTORE: u32 = u32::MAX - 1;
 
 impl KdTree {
     /// An empty tree.
@@ -140,19 +152,6 @@ impl KdTree {
             stack.push((node.right, depth + 1));
         }
         max
-    }
-
-    /// Writes the gaps of the entry about to be pushed: the popped entry's, with axis `a` set to
-    /// a new gap where given.
-    fn push_gaps(&mut self, d: usize, set: Option<(usize, f64)>) {
-        let k = self.stack.len() * d;
-        if self.gaps.len() < k + d {
-            self.gaps.resize(k + d, 0.0);
-        }
-        self.gaps[k..k + d].copy_from_slice(&self.cur);
-        if let Some((a, g)) = set {
-            self.gaps[k + a] = g;
-        }
     }
 
     fn rebuild<S: ConfigurationSpace + ?Sized>(&mut self, space: &S, states: &[f64]) {
@@ -273,21 +272,29 @@ impl NearestNeighbors for KdTree {
         // squared gaps (Arya and Mount's incremental distance); else the largest one.
         let additive = space.axis_gaps_add_in_squares();
         self.stack.clear();
-        self.stack.push((self.root, 0.0));
+        self.stack.push(Visit {
+            node: self.root,
+            axis: NONE,
+            lb_sq: 0.0,
+            gap: 0.0,
+        });
         if additive {
             self.gaps.clear();
             self.gaps.resize(d, 0.0);
         }
-        while let Some((n, lb_sq)) = self.stack.pop() {
+        while let Some(v) = self.stack.pop() {
+            if v.node == RESTORE {
+                self.gaps[v.axis as usize] = v.gap;
+                continue;
+            }
+            let lb_sq = v.lb_sq;
             if lb_sq >= best_sq {
                 continue;
             }
-            if additive {
-                let k = self.stack.len() * d;
-                self.cur.clear();
-                self.cur.extend_from_slice(&self.gaps[k..k + d]);
+            if v.axis != NONE {
+                self.gaps[v.axis as usize] = v.gap;
             }
-            let i = n as usize;
+            let i = v.node as usize;
             let s = &states[i * d..(i + 1) * d];
             let dist_sq = space.distance_squared(query, s);
             if dist_sq < best_sq {
@@ -305,26 +312,45 @@ impl NearestNeighbors for KdTree {
             };
             if far != NONE {
                 let g = space.axis_gap(a, x, far_lo, far_hi);
-                let (far_lb, gap) = if additive {
-                    // The far cell lies inside the popped one: its gap is at least the old one.
-                    let old = self.cur[a];
+                if additive {
+                    // The far cell lies inside this one: its gap is at least the old one. It
+                    // is searched after the near one, and the gap restored after it.
+                    let old = self.gaps[a];
                     let new = old.max(g);
-                    (lb_sq + (new * new - old * old), new)
-                } else {
-                    (lb_sq.max(g * g), g)
-                };
-                if far_lb < best_sq {
-                    if additive {
-                        self.push_gaps(d, Some((a, gap)));
+                    let far_lb = lb_sq + (new * new - old * old);
+                    if far_lb < best_sq {
+                        self.stack.push(Visit {
+                            node: RESTORE,
+                            axis: a as u32,
+                            lb_sq: 0.0,
+                            gap: old,
+                        });
+                        self.stack.push(Visit {
+                            node: far,
+                            axis: a as u32,
+                            lb_sq: far_lb,
+                            gap: new,
+                        });
                     }
-                    self.stack.push((far, far_lb));
+                } else {
+                    let far_lb = lb_sq.max(g * g);
+                    if far_lb < best_sq {
+                        self.stack.push(Visit {
+                            node: far,
+                            axis: NONE,
+                            lb_sq: far_lb,
+                            gap: 0.0,
+                        });
+                    }
                 }
             }
             if near != NONE {
-                if additive {
-                    self.push_gaps(d, None);
-                }
-                self.stack.push((near, lb_sq));
+                self.stack.push(Visit {
+                    node: near,
+                    axis: NONE,
+                    lb_sq,
+                    gap: 0.0,
+                });
             }
         }
         Some((

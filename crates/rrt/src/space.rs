@@ -179,7 +179,8 @@ impl ConfigurationSpace for JointSpace {
         self.distance_squared(a, b).sqrt()
     }
 
-    #[inline]
+    // always: the nearest-neighbour loops call it once per vertex
+    #[inline(always)]
     fn distance_squared(&self, a: &[f64], b: &[f64]) -> f64 {
         let mut s = 0.0;
         if self.any_wrap {
