@@ -52,12 +52,10 @@ pub struct Scratch {
     q: Vec<f64>,
     values: Vec<f64>,
     stack: Vec<(f64, usize, f64, usize)>,
-    /// Which constraints (links, then pairs) the next state evaluates.
-    need: Vec<bool>,
     /// Rates of the constraints of the motion being checked, and their inverses.
     rates: Vec<f64>,
     inverse_rates: Vec<f64>,
-    /// [`Scratch::need`] of each lane of a batch of states.
+    /// Per lane of a batch of states, which constraints (links, then pairs) it evaluates.
     lane_need: Vec<bool>,
     /// Joint values and link poses of a batch of states.
     lane_q: Vec<Lanes<LANES>>,
@@ -158,7 +156,11 @@ impl MotionCheck {
 /// `c_a, c_b > 0` is free when `M (s_b - s_a) < c_a + c_b` for every link and pair. Otherwise it
 /// is split inside the part neither end covers (`c_a / M` from one end, `c_b / M` from the
 /// other), and the new state evaluates only the links and pairs not yet certified on the interval
-/// (the others cannot fail inside it), with FK up to the deepest of them.
+/// (the others cannot fail inside it), with FK up to the deepest of them. Up to four intervals
+/// (the leftmost open ones) are split at a time, their new states evaluated together on vector
+/// lanes; a collision found in one of them ends the check once the intervals before it are
+/// settled, so the certified prefix of a rejected motion is not cut short by the states
+/// evaluated beside it.
 #[derive(Debug, Clone)]
 pub struct ArmChecker {
     robot: Robot,
@@ -294,7 +296,6 @@ impl ArmChecker {
             q: vec![0.0; self.robot.dof()],
             values: Vec::new(),
             stack: Vec::new(),
-            need: Vec::new(),
             rates: Vec::new(),
             inverse_rates: Vec::new(),
             lane_need: Vec::new(),
@@ -506,74 +507,11 @@ impl ArmChecker {
         })
     }
 
-    /// Evaluates the constraint clearances at `q(s)` into the value arena; returns its index or
-    /// `None` when the state is invalid. Only the constraints marked in `scratch.need` (links,
-    /// then pairs) are evaluated; the others get `+inf` (they are certified around the state
-    /// already). With `span` (an end state, certifying at most `span` of the segment on either
-    /// side), a link whose clearance lower bound already covers `rates[l] * span` keeps that
-    /// bound instead of its exact distance; without, needed links are near and go straight to
-    /// their exact distances.
-    #[allow(clippy::too_many_arguments)]
-    fn eval_state(
-        &self,
-        q0: &[f64],
-        q1: &[f64],
-        s: f64,
-        span: Option<f64>,
-        rates: &[f64],
-        spheres: &[Sphere],
-        scratch: &mut Scratch,
-    ) -> Result<Option<usize>> {
-        let nl = self.model.num_links();
-        let np = self.num_pairs();
-        // the poses up to the deepest link evaluated
-        let need = &scratch.need;
-        let deepest_link = (0..nl).rev().find(|&l| need[l]).unwrap_or(0);
-        let deepest = self.pairs[..np]
-            .iter()
-            .zip(&need[nl..])
-            .filter(|(_, n)| **n)
-            .fold(deepest_link, |d, (&(a, b), _)| d.max(a).max(b));
-        let mut q = std::mem::take(&mut scratch.q);
-        Self::interpolate(q0, q1, s, &mut q);
-        self.robot
-            .fk_first_unchecked(&q, &mut scratch.poses, deepest + 1);
-        scratch.q = q;
-        let base = scratch.values.len();
-        scratch.values.resize(base + nl + np, f64::INFINITY);
-        let (poses, values, need) = (&scratch.poses, &mut scratch.values, &scratch.need);
-        let margin = self.config.margin_m;
-        self.model.per_link_min_unchecked(
-            poses,
-            spheres,
-            |l| need[l].then(|| span.map_or(f64::INFINITY, |span| rates[l] * span + margin)),
-            &mut values[base..base + nl],
-        );
-        let mut ok = true;
-        for v in &mut values[base..base + nl] {
-            *v -= margin;
-            ok &= *v > 0.0;
-        }
-        if ok && np > 0 {
-            for (k, &(a, b)) in self.pairs.iter().enumerate() {
-                if !need[nl + k] {
-                    continue;
-                }
-                let d =
-                    self.model.link_pair_lower_or_exact(poses, a, b)? - self.config.self_margin_m;
-                values[base + nl + k] = d;
-                if d <= 0.0 {
-                    ok = false;
-                    break;
-                }
-            }
-        }
-        Ok(ok.then_some(base))
-    }
-
-    /// [`Self::eval_state`] of `n <= LANES` interior states `q(s[k])` at once (lanes `n..` repeat
-    /// the last), each evaluating the constraints marked in its row of `scratch.lane_need`, into
-    /// new arena slots (`bases`). `Err(k)`: state `k` is the first invalid one.
+    /// Evaluates `n <= LANES` states `q(s[k])` at once (lanes `n..` repeat the last), each the
+    /// constraints marked in its row of `scratch.lane_need` (links, then pairs; the others get
+    /// `+inf`: they are certified around the state already), with FK up to the deepest link
+    /// needed. The clearances (distance minus margin) go into new arena slots, `bases`.
+    /// `Err(k)`: state `k` is the first invalid one.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn eval_lanes(
@@ -714,49 +652,62 @@ impl ArmChecker {
     ) -> Result<MotionCheck> {
         let nl = self.model.num_links();
         let np = self.num_pairs();
+        let nk = nl + np;
         scratch.values.clear();
         scratch.stack.clear();
-        // the start state evaluates every constraint
-        scratch.need.clear();
-        scratch.need.resize(nl + np, true);
+        scratch.lane_need.clear();
+        scratch.lane_need.resize(LANES * nk, false);
         let invalid = |f: f64, certified: f64, states: usize| MotionCheck {
             status: MotionStatus::Invalid,
             collision_fraction: Some(f),
             certified_fraction: certified,
             states_checked: states,
         };
+        // The end states: the start evaluates every constraint (unless it is the end of the last
+        // motion accepted), the end only those that move.
+        let reuse = scratch.end.matches(self.id, q0, spheres);
         let mut states = 0;
-        let i0 = if scratch.end.matches(self.id, q0, spheres) {
-            let base = scratch.values.len();
+        let mut bases = [0; LANES];
+        let (i0, i1) = if reuse {
+            let i0 = scratch.values.len();
             scratch.values.extend_from_slice(&scratch.end.values);
-            base
-        } else {
+            for (need, r) in scratch.lane_need[..nk].iter_mut().zip(rates) {
+                *need = *r > 0.0;
+            }
             states += 1;
-            let Some(i0) = self.eval_state(q0, q1, 0.0, Some(1.0), rates, spheres, scratch)? else {
-                return Ok(invalid(0.0, 0.0, states));
-            };
-            i0
+            let evaluated = on_wide_lanes(
+                #[inline(always)]
+                || self.eval_lanes(q0, q1, &[1.0; LANES], 1, spheres, scratch, &mut bases),
+            );
+            if evaluated?.is_err() {
+                return Ok(invalid(1.0, 0.0, states));
+            }
+            (i0, bases[0])
+        } else {
+            scratch.lane_need[..nk].fill(true);
+            for (need, r) in scratch.lane_need[nk..2 * nk].iter_mut().zip(rates) {
+                *need = *r > 0.0;
+            }
+            states += 2;
+            let s = std::array::from_fn(|k| if k == 0 { 0.0 } else { 1.0 });
+            let evaluated = on_wide_lanes(
+                #[inline(always)]
+                || self.eval_lanes(q0, q1, &s, 2, spheres, scratch, &mut bases),
+            );
+            match evaluated? {
+                Err(0) => return Ok(invalid(0.0, 0.0, states)),
+                Err(_) => return Ok(invalid(1.0, 0.0, states)),
+                Ok(()) => (bases[0], bases[1]),
+            }
         };
-        // The end state takes the start's values of the constraints that do not move.
-        for (l, r) in rates.iter().enumerate() {
-            scratch.need[l] = *r > 0.0;
-        }
-        for (k, &(a, b)) in self.pairs[..np].iter().enumerate() {
-            scratch.need[nl + k] = rates[a] + rates[b] > 0.0;
-        }
-        states += 1;
-        let Some(i1) = self.eval_state(q0, q1, 1.0, Some(1.0), rates, spheres, scratch)? else {
-            return Ok(invalid(1.0, 0.0, states));
-        };
-        for k in 0..nl + np {
-            if !scratch.need[k] {
+        // The end takes the start's values of the constraints that do not move.
+        for (k, r) in rates.iter().enumerate() {
+            if *r <= 0.0 {
                 scratch.values[i1 + k] = scratch.values[i0 + k];
             }
         }
         let mut certified = 0.0;
         scratch.stack.push((0.0, i0, 1.0, i1));
-        let nk = nl + np;
-        scratch.lane_need.resize(LANES * nk, false);
         // Up to LANES intervals at a time, leftmost first, each split by one new state; the new
         // states are evaluated together, on vector lanes.
         let mut batch = [(0.0, 0, 0.0, 0, 0.0); LANES];
@@ -779,12 +730,9 @@ impl ArmChecker {
                 // Each end's clearance covers clearance / rate of the interval; where the two
                 // coverages leave a gap for some constraint, the interval is split in that gap,
                 // and the new state evaluates those constraints only.
-                let mut gap = Gap::default();
                 let need = &mut scratch.lane_need[n * nk..(n + 1) * nk];
-                for (k, need) in need.iter_mut().enumerate() {
-                    *need = gap.add(rates[k], inverse[k], vals[ia + k], vals[ib + k], ds);
-                }
-                match gap.range {
+                let (va, vb) = (&vals[ia..ia + nk], &vals[ib..ib + nk]);
+                match uncovered(rates, inverse, va, vb, ds, need) {
                     // all of [0, sb] is certified when this is the leftmost open interval
                     None if n == 0 => certified = sb,
                     None => {}
@@ -853,29 +801,32 @@ impl ArmChecker {
     }
 }
 
-/// The uncovered part of an interval of a motion, over its constraints (see [`ArmChecker`]).
-#[derive(Debug, Default)]
-struct Gap {
-    /// From and to, as offsets from the interval's start, of the widest gap so far.
-    range: Option<(f64, f64)>,
-}
-
-impl Gap {
-    /// A constraint whose value changes by at most `rate` (`1 / inverse`) per unit of s, with
-    /// values `ca` and `cb` at the ends of an interval of length `ds`: the ends cover
-    /// `ca / rate` and `cb / rate` of it. Returns whether it leaves a gap.
-    #[inline]
-    fn add(&mut self, rate: f64, inverse: f64, ca: f64, cb: f64, ds: f64) -> bool {
-        if rate * ds < ca + cb {
-            return false;
-        }
-        let (from, to) = (ca * inverse, ds - cb * inverse);
-        self.range = Some(match self.range {
-            None => (from, to),
-            Some((f, t)) => (f.min(from), t.max(to)),
-        });
-        true
+/// The part of an interval of length `ds` that its ends leave uncovered, as offsets from its
+/// start (see [`ArmChecker`]): a constraint with values `va[k]`, `vb[k]` at the ends that changes
+/// by at most `rates[k]` (`1 / inverse[k]`) per unit of s is covered for `va[k] / rates[k]` from
+/// one end and `vb[k] / rates[k]` from the other. Marks in `need` the constraints that leave a
+/// gap; `None` when none does (the interval is free).
+#[inline]
+fn uncovered(
+    rates: &[f64],
+    inverse: &[f64],
+    va: &[f64],
+    vb: &[f64],
+    ds: f64,
+    need: &mut [bool],
+) -> Option<(f64, f64)> {
+    let (mut from, mut to, mut any) = (f64::INFINITY, f64::NEG_INFINITY, false);
+    let constraints = rates.iter().zip(inverse).zip(va.iter().zip(vb));
+    for (need, ((&rate, &inverse), (&a, &b))) in need.iter_mut().zip(constraints) {
+        // without branches, so that the loop can run on vector lanes
+        let open = rate * ds >= a + b;
+        *need = open;
+        any |= open;
+        let (f, t) = (a * inverse, ds - b * inverse);
+        from = if open { from.min(f) } else { from };
+        to = if open { to.max(t) } else { to };
     }
+    any.then_some((from, to))
 }
 
 /// `rates[l * dof + v]`: bound on the displacement of any point of link `l` per unit change of

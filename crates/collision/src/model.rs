@@ -439,46 +439,6 @@ impl RobotCollisionModel {
         }
     }
 
-    /// Minimum signed distance of each link to any of `spheres` (m), for links in robot order.
-    ///
-    /// `enough(l)` is `None` for a link not needed (it gets `+inf`); a link whose bounding sphere
-    /// is at least `enough(l)` from every sphere gets that lower bound instead of its exact
-    /// distance (a certified motion check needs no more). An infinite `enough` skips the bound.
-    pub(crate) fn per_link_min_unchecked(
-        &self,
-        poses: &[Isometry3<f64>],
-        spheres: &[Sphere],
-        enough: impl Fn(usize) -> Option<f64>,
-        out: &mut [f64],
-    ) {
-        for (l, link) in self.links.iter().enumerate() {
-            let mut best = f64::INFINITY;
-            if let Some(enough) = enough(l).filter(|_| !link.shapes.is_empty()) {
-                let lb = if enough < f64::INFINITY {
-                    let center = poses[l] * link.bounding_center_m;
-                    spheres
-                        .iter()
-                        .map(|s| (center - s.center_m).norm() - link.bounding_radius_m - s.radius_m)
-                        .fold(f64::INFINITY, f64::min)
-                } else {
-                    f64::NEG_INFINITY
-                };
-                best = if lb >= enough {
-                    lb
-                } else {
-                    spheres
-                        .iter()
-                        .map(|s| {
-                            let p = poses[l].inverse_transform_point(&s.center_m);
-                            link.signed_distance_to_point(&p) - s.radius_m
-                        })
-                        .fold(f64::INFINITY, f64::min)
-                };
-            }
-            out[l] = best;
-        }
-    }
-
     /// Minimum signed distance of link `l` to any of `spheres` (m) in each of `L` poses of it
     /// (`+inf` without shapes or spheres).
     #[inline(always)]
