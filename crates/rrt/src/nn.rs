@@ -32,35 +32,92 @@ pub trait NearestNeighbors {
     ) -> Option<(usize, f64)>;
 }
 
-/// Scans every state. No overhead per insertion; best below a hundred states or so.
+/// Scans every state. Best for small and mid-sized trees.
+///
+/// In a plain Euclidean space ([`ConfigurationSpace::is_plain_euclidean`]) it keeps a copy of
+/// the states in blocks of [`SCAN_BLOCK`], axis by axis, so the scan runs on vector lanes; the
+/// squared distances are summed in the same order as the space's, so the answer is the same.
 #[derive(Debug, Clone, Default)]
 pub struct LinearScan {
     len: usize,
+    /// Dimension of `blocks` (0: no blocks kept, the space is not plain Euclidean).
+    dim: usize,
+    /// Block `b`, axis `k`, lane `j` at `blocks[(b * dim + k) * SCAN_BLOCK + j]`; lanes past the
+    /// last state hold `+inf`.
+    blocks: Vec<f64>,
 }
+
+/// States per block of [`LinearScan`].
+pub const SCAN_BLOCK: usize = 4;
 
 impl LinearScan {
     /// An empty scan.
     pub fn new() -> Self {
         Self::default()
     }
+
+    /// Index and squared distance of the first nearest state, over the blocks.
+    fn nearest_in_blocks(&self, query: &[f64]) -> (usize, f64) {
+        let d = self.dim;
+        let mut best = [f64::INFINITY; SCAN_BLOCK];
+        let mut best_i = [usize::MAX; SCAN_BLOCK];
+        for (b, block) in self.blocks.chunks_exact(d * SCAN_BLOCK).enumerate() {
+            let mut acc = [0.0; SCAN_BLOCK];
+            for (x, q) in block.chunks_exact(SCAN_BLOCK).zip(query) {
+                for (a, x) in acc.iter_mut().zip(x) {
+                    let t = x - q;
+                    *a += t * t;
+                }
+            }
+            for j in 0..SCAN_BLOCK {
+                if acc[j] < best[j] {
+                    best[j] = acc[j];
+                    best_i[j] = b * SCAN_BLOCK + j;
+                }
+            }
+        }
+        // the smallest distance, and of equal ones the first state, as a plain scan finds it
+        (0..SCAN_BLOCK).map(|j| (best_i[j], best[j])).fold(
+            (usize::MAX, f64::INFINITY),
+            |(bi, bd), (i, d)| {
+                if d < bd || (d == bd && i < bi) {
+                    (i, d)
+                } else {
+                    (bi, bd)
+                }
+            },
+        )
+    }
 }
 
 impl NearestNeighbors for LinearScan {
     fn clear(&mut self) {
         self.len = 0;
+        self.blocks.clear();
     }
 
     fn len(&self) -> usize {
         self.len
     }
 
-    fn insert<S: ConfigurationSpace + ?Sized>(
-        &mut self,
-        _space: &S,
-        _states: &[f64],
-        index: usize,
-    ) {
+    fn insert<S: ConfigurationSpace + ?Sized>(&mut self, space: &S, states: &[f64], index: usize) {
         debug_assert_eq!(index, self.len);
+        let d = space.dimension();
+        if index == 0 {
+            self.dim = if space.is_plain_euclidean() { d } else { 0 };
+            self.blocks.clear();
+        }
+        if self.dim > 0 {
+            let lane = index % SCAN_BLOCK;
+            if lane == 0 {
+                let n = self.blocks.len();
+                self.blocks.resize(n + d * SCAN_BLOCK, f64::INFINITY);
+            }
+            let base = self.blocks.len() - d * SCAN_BLOCK;
+            for (k, x) in states[index * d..(index + 1) * d].iter().enumerate() {
+                self.blocks[base + k * SCAN_BLOCK + lane] = *x;
+            }
+        }
         self.len = index + 1;
     }
 
@@ -71,15 +128,23 @@ impl NearestNeighbors for LinearScan {
         query: &[f64],
     ) -> Option<(usize, f64)> {
         let d = query.len();
-        let mut best = None;
-        let mut best_sq = f64::INFINITY;
-        for (i, s) in states[..self.len * d].chunks_exact(d).enumerate() {
-            let dist_sq = space.distance_squared(query, s);
-            if dist_sq < best_sq {
-                best_sq = dist_sq;
-                best = Some(i);
-            }
+        if self.len == 0 {
+            return None;
         }
+        let best = if self.dim == d {
+            Some(self.nearest_in_blocks(query).0).filter(|&i| i < self.len)
+        } else {
+            let mut best = None;
+            let mut best_sq = f64::INFINITY;
+            for (i, s) in states[..self.len * d].chunks_exact(d).enumerate() {
+                let dist_sq = space.distance_squared(query, s);
+                if dist_sq < best_sq {
+                    best_sq = dist_sq;
+                    best = Some(i);
+                }
+            }
+            best
+        };
         best.map(|i| (i, space.distance(query, &states[i * d..(i + 1) * d])))
     }
 }
@@ -388,7 +453,7 @@ impl Default for AutoNearest {
 }
 
 /// Tree size at which [`AutoNearest`] switches to the kd-tree by default.
-pub const DEFAULT_KD_THRESHOLD: usize = 192;
+pub const DEFAULT_KD_THRESHOLD: usize = 1024;
 
 impl NearestNeighbors for AutoNearest {
     fn clear(&mut self) {

@@ -72,6 +72,13 @@ pub trait ConfigurationSpace {
     fn axis_gaps_add_in_squares(&self) -> bool {
         false
     }
+
+    /// Whether [`ConfigurationSpace::distance_squared`] is exactly `Σ_k (b_k - a_k)²`, summed in
+    /// axis order (no wrapping, no weights): nearest-neighbour scans then compute it in bulk.
+    /// Default `false`, always correct.
+    fn is_plain_euclidean(&self) -> bool {
+        false
+    }
 }
 
 /// A box-bounded joint space with a Euclidean metric, where some axes may be continuous (wrapping).
@@ -257,6 +264,11 @@ impl ConfigurationSpace for JointSpace {
     /// The metric is Euclidean over per-axis (wrapped) differences.
     fn axis_gaps_add_in_squares(&self) -> bool {
         true
+    }
+
+    /// Without wrapping axes, the metric is plain Euclidean.
+    fn is_plain_euclidean(&self) -> bool {
+        !self.any_wrap
     }
 }
 

@@ -128,3 +128,48 @@ fn empty_structures_have_no_nearest() {
             .is_none()
     );
 }
+
+/// The linear scan's bulk path (a plain Euclidean space) finds the same state as the one state
+/// at a time path (a space that does not say it is plain), the first of equally near ones
+/// included, also after clearing.
+#[test]
+fn bulk_scan_matches_scan_one_state_at_a_time() {
+    let plain = JointSpace::cube(7, -3.0, 3.0).unwrap();
+    assert!(plain.is_plain_euclidean());
+    let other = OneGapAtATime(JointSpace::cube(7, -3.0, 3.0).unwrap());
+    assert!(!other.is_plain_euclidean());
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    for round in 0..2 {
+        let (mut bulk, mut one) = (LinearScan::new(), LinearScan::new());
+        let mut states: Vec<f64> = Vec::new();
+        let mut q = [0.0; 7];
+        for i in 0..203 {
+            if i % 5 == 4 {
+                // a copy of an earlier state: ties
+                let j = rng.random_range(0..i);
+                q.copy_from_slice(&states[j * 7..(j + 1) * 7]);
+            } else {
+                plain.sample_uniform(&mut rng, &mut q);
+            }
+            states.extend_from_slice(&q);
+            bulk.insert(&plain, &states, i);
+            one.insert(&other, &states, i);
+            for k in 0..4 {
+                // queries on stored states hit their ties exactly
+                let query: Vec<f64> = if k == 0 {
+                    states[rng.random_range(0..=i) * 7..][..7].to_vec()
+                } else {
+                    let mut r = [0.0; 7];
+                    plain.sample_uniform(&mut rng, &mut r);
+                    r.to_vec()
+                };
+                let a = bulk.nearest(&plain, &states, &query).unwrap();
+                let b = one.nearest(&other, &states, &query).unwrap();
+                assert_eq!(a, b, "round {round}, {} states", i + 1);
+            }
+        }
+        bulk.clear();
+        one.clear();
+        assert!(bulk.is_empty() && bulk.nearest(&plain, &[], &q).is_none());
+    }
+}
