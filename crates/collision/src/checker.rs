@@ -664,42 +664,50 @@ impl ArmChecker {
             states_checked: states,
         };
         // The end states: the start evaluates every constraint (unless it is the end of the last
-        // motion accepted), the end only those that move.
+        // motion accepted), the end only those that move. Two more lanes take the states at a
+        // third and two thirds (a long motion needs states in between anyway), which split the
+        // segment from the start.
         let reuse = scratch.end.matches(self.id, q0, spheres);
-        let mut states = 0;
+        let (third, two_thirds) = (1.0 / 3.0, 2.0 / 3.0);
+        let (s, ends, n): ([f64; LANES], usize, usize) = if reuse {
+            ([1.0, third, two_thirds, two_thirds], 1, 3)
+        } else {
+            ([0.0, 1.0, third, two_thirds], 2, 4)
+        };
+        for lane in 0..LANES {
+            for (need, r) in scratch.lane_need[lane * nk..(lane + 1) * nk]
+                .iter_mut()
+                .zip(rates)
+            {
+                *need = (lane == 0 && !reuse) || *r > 0.0;
+            }
+        }
+        let mut states = n;
         let mut bases = [0; LANES];
-        let (i0, i1) = if reuse {
+        let evaluated = on_wide_lanes(
+            #[inline(always)]
+            || self.eval_lanes(q0, q1, &s, n, spheres, scratch, &mut bases),
+        )?;
+        // the first invalid lane: the start, the end, or a state in between
+        let mut collision: Option<f64> = None;
+        let mut valid_between = n - ends;
+        match evaluated {
+            Err(0) if !reuse => return Ok(invalid(0.0, 0.0, states)),
+            Err(k) if k < ends => return Ok(invalid(1.0, 0.0, states)),
+            Err(k) => {
+                collision = Some(s[k]);
+                valid_between = k - ends;
+            }
+            Ok(()) => {}
+        }
+        let i0 = if reuse {
             let i0 = scratch.values.len();
             scratch.values.extend_from_slice(&scratch.end.values);
-            for (need, r) in scratch.lane_need[..nk].iter_mut().zip(rates) {
-                *need = *r > 0.0;
-            }
-            states += 1;
-            let evaluated = on_wide_lanes(
-                #[inline(always)]
-                || self.eval_lanes(q0, q1, &[1.0; LANES], 1, spheres, scratch, &mut bases),
-            );
-            if evaluated?.is_err() {
-                return Ok(invalid(1.0, 0.0, states));
-            }
-            (i0, bases[0])
+            i0
         } else {
-            scratch.lane_need[..nk].fill(true);
-            for (need, r) in scratch.lane_need[nk..2 * nk].iter_mut().zip(rates) {
-                *need = *r > 0.0;
-            }
-            states += 2;
-            let s = std::array::from_fn(|k| if k == 0 { 0.0 } else { 1.0 });
-            let evaluated = on_wide_lanes(
-                #[inline(always)]
-                || self.eval_lanes(q0, q1, &s, 2, spheres, scratch, &mut bases),
-            );
-            match evaluated? {
-                Err(0) => return Ok(invalid(0.0, 0.0, states)),
-                Err(_) => return Ok(invalid(1.0, 0.0, states)),
-                Ok(()) => (bases[0], bases[1]),
-            }
+            bases[0]
         };
+        let i1 = bases[ends - 1];
         // The end takes the start's values of the constraints that do not move.
         for (k, r) in rates.iter().enumerate() {
             if *r <= 0.0 {
@@ -707,13 +715,23 @@ impl ArmChecker {
             }
         }
         let mut certified = 0.0;
-        scratch.stack.push((0.0, i0, 1.0, i1));
+        // the intervals between the states, the leftmost on top; none past a collision
+        let mut points = [(0.0, i0); LANES + 1];
+        for k in 0..valid_between {
+            points[k + 1] = (s[ends + k], bases[ends + k]);
+        }
+        let mut last = valid_between + 1;
+        if collision.is_none() {
+            points[last] = (1.0, i1);
+            last += 1;
+        }
+        for w in points[..last].windows(2).rev() {
+            scratch.stack.push((w[0].0, w[0].1, w[1].0, w[1].1));
+        }
         // Up to LANES intervals at a time, leftmost first, each split by one new state; the new
         // states are evaluated together, on vector lanes.
         let mut batch = [(0.0, 0, 0.0, 0, 0.0); LANES];
-        // The first colliding state found: the motion is invalid, and the intervals before it
-        // are still certified, so that the valid prefix is as long as one state at a time finds.
-        let mut collision: Option<f64> = None;
+
         loop {
             let mut n = 0;
             while n < LANES {
