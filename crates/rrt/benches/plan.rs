@@ -11,10 +11,10 @@
 //!
 //! Each criterion iteration plans one problem (cycling through the set, a new seed each time), so
 //! the reported time is the mean per plan: a few seeds of the hardest problem (16) take thousands
-//! of iterations, so compare the medians of the summary too. Before measuring, a summary (plans
-//! timed back to back, as criterion runs them; paths re-checked afterwards) with the median and p95 per
-//! plan, checks per plan, solved counts, dense re-check failures (0.01 rad) and the share of time
-//! spent in collision checking is printed to stderr (`PLAN_SEEDS`, `PLAN_VERBOSE=1` for one line
+//! of iterations, so compare the medians of the summary too. Before measuring, a summary (the
+//! four variants plan each problem and seed in turn, paths re-checked afterwards) with the median
+//! and p95 per plan, checks per plan, solved counts, dense re-check failures (0.01 rad) and the
+//! share of time spent in collision checking is printed to stderr (`PLAN_SEEDS`, `PLAN_VERBOSE=1` for one line
 //! per plan; `PLAN_PROBLEM=i` plans problem `i` only; `PLAN_RANGE`, `PLAN_ADVANCE`,
 //! `PLAN_MAX_STATES` change the per-link variant).
 
@@ -319,14 +319,19 @@ fn summary(robot: &Robot, problems: &[Problem], ours: &mut Ours, peers: &[PeerCh
     let peer_check_s = t.elapsed().as_secs_f64() / qs.len() as f64;
     black_box(acc);
 
+    // `check_s`: the time of one check, to estimate the share; or `Err(s)`: the time measured
     let report = |name: &str,
                   times: &mut Vec<f64>,
                   checks: &mut Vec<f64>,
                   solved: u64,
                   unsafe_paths: u64,
-                  check_s: f64| {
+                  check_s: Result<f64, f64>| {
         let mean_t = times.iter().sum::<f64>() / times.len() as f64;
         let mean_c = checks.iter().sum::<f64>() / checks.len() as f64;
+        let share = match check_s {
+            Ok(per_check) => mean_c * per_check / mean_t,
+            Err(measured) => measured / times.iter().sum::<f64>(),
+        };
         eprintln!(
             "{name:<34} solved {solved}/{n}, unsafe on dense re-check {unsafe_paths}, median {:.1} us, p95 {:.1} us, mean {:.0} us, \
              median checks/plan {:.0}, collision-check share {:.0} %",
@@ -334,97 +339,99 @@ fn summary(robot: &Robot, problems: &[Problem], ours: &mut Ours, peers: &[PeerCh
             1e6 * percentile(times, 0.95),
             1e6 * mean_t,
             percentile(checks, 0.5),
-            100.0 * (mean_c * check_s / mean_t).min(1.0),
+            100.0 * share.min(1.0),
         );
     };
 
-    for (label, per_link) in [
-        ("ours (veer-rrt + our check)", false),
-        ("ours (per-link certified edges)", true),
-    ] {
-        let (mut times, mut checks, mut solved, mut paths) =
-            (Vec::new(), Vec::new(), 0, Vec::new());
-        for s in 0..seeds {
-            for (i, p) in problems.iter().enumerate() {
-                if skip(i) {
-                    continue;
-                }
-                let before = ours.arm_motions[i].states;
-                let t = Instant::now();
-                let sol = if per_link {
-                    ours.plan_arm(i, p, s)
-                } else {
-                    ours.plan(i, p, s)
-                };
-                times.push(t.elapsed().as_secs_f64());
-                if let Some(sol) = sol {
-                    solved += 1;
-                    // the per-link validator's states are not seen by the planner's counter
-                    let states = ours.arm_motions[i].states - before;
-                    checks.push((sol.stats.validity_checks + states) as f64);
-                    paths.push((i, sol.path.to_vecs()));
-                    if verbose {
-                        eprintln!(
-                            "  {label} problem {i:>2} seed {s}: {:.1} us, {} iterations, trees {}+{}, \
-                             {} motion checks, {} states, {} validity checks",
-                            1e6 * times.last().copied().unwrap_or(0.0),
-                            sol.stats.iterations,
-                            sol.stats.start_tree_size,
-                            sol.stats.goal_tree_size,
-                            sol.stats.motion_checks,
-                            states,
-                            sol.stats.validity_checks
-                        );
-                    }
-                }
+    // The four variants plan each (seed, problem) in turn, so that a machine that slows down
+    // for a while slows them alike.
+    const LABELS: [&str; 4] = [
+        "ours (veer-rrt + our check)",
+        "ours (per-link certified edges)",
+        "rrt crate + k + parry",
+        "rrt crate + our check",
+    ];
+    let mut times: [Vec<f64>; 4] = Default::default();
+    let mut checks: [Vec<f64>; 4] = Default::default();
+    let mut paths: [Vec<(usize, Vec<Vec<f64>>)>; 4] = Default::default();
+    let mut solved = [0u64; 4];
+    // per-link edges: the time measured in the certified checks, plus the validity checks
+    let mut check_time = 0.0;
+    for s in 0..seeds {
+        for (i, p) in problems.iter().enumerate() {
+            if skip(i) {
+                continue;
             }
-        }
-        let bad = unsafe_paths(robot, problems, &paths);
-        report(label, &mut times, &mut checks, solved, bad, ours_check_s);
-    }
-
-    for (label, use_ours) in [
-        ("rrt crate + k + parry", false),
-        ("rrt crate + our check", true),
-    ] {
-        let (mut times, mut checks, mut solved, mut paths) =
-            (Vec::new(), Vec::new(), 0, Vec::new());
-        for s in 0..seeds {
-            for (i, p) in problems.iter().enumerate() {
-                if skip(i) {
-                    continue;
-                }
+            for (v, label) in LABELS.iter().enumerate() {
+                let before = ours.arm_motions[i].states;
+                let before_s = ours.arm_motions[i].seconds;
                 let count = Cell::new(0u64);
                 let t = Instant::now();
-                let path = if use_ours {
-                    let c = &mut ours.checkers[i];
-                    peer_plan(p, s, &lower, &upper, |q| {
-                        count.set(count.get() + 1);
-                        c.is_valid(q)
-                    })
-                } else {
-                    peer_plan(p, s, &lower, &upper, |q| {
+                let plan = match v {
+                    0 | 1 => {
+                        let sol = if v == 1 {
+                            ours.plan_arm(i, p, s)
+                        } else {
+                            ours.plan(i, p, s)
+                        };
+                        sol.map(|sol| (sol.path.to_vecs(), Some(sol.stats)))
+                    }
+                    2 => peer_plan(p, s, &lower, &upper, |q| {
                         count.set(count.get() + 1);
                         peers[i].is_free(q)
                     })
+                    .map(|path| (path, None)),
+                    _ => {
+                        let c = &mut ours.checkers[i];
+                        peer_plan(p, s, &lower, &upper, |q| {
+                            count.set(count.get() + 1);
+                            c.is_valid(q)
+                        })
+                        .map(|path| (path, None))
+                    }
                 };
-                times.push(t.elapsed().as_secs_f64());
-                if let Some(path) = path {
-                    solved += 1;
-                    checks.push(count.get() as f64);
-                    paths.push((i, path));
-                }
+                times[v].push(t.elapsed().as_secs_f64());
+                let Some((path, stats)) = plan else {
+                    continue;
+                };
+                solved[v] += 1;
+                let plan_checks = match &stats {
+                    // the per-link validator's states are not seen by the planner's counter
+                    Some(stats) if v == 1 => {
+                        let states = ours.arm_motions[i].states - before;
+                        check_time += ours.arm_motions[i].seconds - before_s
+                            + stats.validity_checks as f64 * ours_check_s;
+                        if verbose {
+                            eprintln!(
+                                "  {label} problem {i:>2} seed {s}: {:.1} us, {} iterations, \
+                                 trees {}+{}, {} motion checks, {} states, {} validity checks",
+                                1e6 * times[v].last().copied().unwrap_or(0.0),
+                                stats.iterations,
+                                stats.start_tree_size,
+                                stats.goal_tree_size,
+                                stats.motion_checks,
+                                states,
+                                stats.validity_checks
+                            );
+                        }
+                        stats.validity_checks + states
+                    }
+                    Some(stats) => stats.validity_checks,
+                    None => count.get(),
+                };
+                checks[v].push(plan_checks as f64);
+                paths[v].push((i, path));
             }
         }
-        let bad = unsafe_paths(robot, problems, &paths);
-        report(
-            label,
-            &mut times,
-            &mut checks,
-            solved,
-            bad,
-            if use_ours { ours_check_s } else { peer_check_s },
-        );
+    }
+    for (v, label) in LABELS.iter().enumerate() {
+        let bad = unsafe_paths(robot, problems, &paths[v]);
+        let share = match v {
+            0 | 3 => Ok(ours_check_s),
+            1 => Err(check_time),
+            _ => Ok(peer_check_s),
+        };
+        report(label, &mut times[v], &mut checks[v], solved[v], bad, share);
     }
     eprintln!(
         "per check: ours {:.0} ns (clearance), k + parry {:.0} ns (boolean)",

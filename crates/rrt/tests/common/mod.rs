@@ -356,6 +356,8 @@ impl StateValidityChecker for ArmValidity {
 pub struct ArmMotion {
     pub arm: ArmValidity,
     pub states: u64,
+    /// Time spent in the certified checks, s.
+    pub seconds: f64,
 }
 
 #[allow(dead_code)]
@@ -365,16 +367,19 @@ impl ArmMotion {
         Self {
             arm: ArmValidity::with_max_states(robot, spheres, max_states),
             states: 0,
+            seconds: 0.0,
         }
     }
 
     /// The collision crate's certified check, counted: (valid, certified fraction).
     fn certify(&mut self, from: &[f64], to: &[f64]) -> (bool, f64) {
         let a = &mut self.arm;
-        match a
+        let t = std::time::Instant::now();
+        let check = a
             .checker
-            .check_motion_certified(from, to, &a.spheres, &mut a.scratch)
-        {
+            .check_motion_certified(from, to, &a.spheres, &mut a.scratch);
+        self.seconds += t.elapsed().as_secs_f64();
+        match check {
             Ok(m) => {
                 self.states += m.states_checked as u64;
                 (m.is_valid(), m.certified_fraction)
