@@ -4,9 +4,6 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 use veer_kinematics::{JointKind, Lanes, PoseLanes, Robot};
 
-/// States the certified motion check evaluates at once, on vector lanes.
-const LANES: usize = 4;
-
 use crate::model::check_spheres;
 use crate::{
     AllowedCollisionMatrix, CollisionError, ModelOptions, Result, RobotCollisionModel,
@@ -90,6 +87,9 @@ impl EndState {
     }
 }
 
+/// States the certified motion check evaluates at once, on vector lanes.
+const LANES: usize = 4;
+
 /// Identities of checkers (geometry, configuration and pairs), for [`EndState`].
 static NEXT_CHECKER_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
@@ -160,7 +160,8 @@ impl MotionCheck {
 /// (the leftmost open ones) are split at a time, their new states evaluated together on vector
 /// lanes; a collision found in one of them ends the check once the intervals before it are
 /// settled, so the certified prefix of a rejected motion is not cut short by the states
-/// evaluated beside it.
+/// evaluated beside it. The end states are evaluated in one batch with the states at a third
+/// and two thirds.
 #[derive(Debug, Clone)]
 pub struct ArmChecker {
     robot: Robot,
@@ -731,7 +732,6 @@ impl ArmChecker {
         // Up to LANES intervals at a time, leftmost first, each split by one new state; the new
         // states are evaluated together, on vector lanes.
         let mut batch = [(0.0, 0, 0.0, 0, 0.0); LANES];
-
         loop {
             let mut n = 0;
             while n < LANES {
