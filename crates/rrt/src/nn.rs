@@ -131,7 +131,7 @@ impl NearestNeighbors for LinearScan {
         if self.len == 0 {
             return None;
         }
-        let best = if self.dim == d {
+        let best = if self.dim > 0 && self.dim == d {
             Some(self.nearest_in_blocks(query).0).filter(|&i| i < self.len)
         } else {
             let mut best = None;
