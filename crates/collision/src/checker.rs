@@ -836,7 +836,7 @@ fn uncovered(
     let (mut from, mut to, mut any) = (f64::INFINITY, f64::NEG_INFINITY, false);
     let constraints = rates.iter().zip(inverse).zip(va.iter().zip(vb));
     for (need, ((&rate, &inverse), (&a, &b))) in need.iter_mut().zip(constraints) {
-        // without branches, so that the loop can run on vector lanes
+        // selects, not early exits: every constraint is marked
         let open = rate * ds >= a + b;
         *need = open;
         any |= open;

@@ -18,6 +18,35 @@ fn configurations(robot: &Robot, n: usize) -> Vec<Vec<f64>> {
     (0..n).map(|_| robot.sample_q(&mut rng)).collect()
 }
 
+/// FK of 8 of `qs` per iteration, `L` at a time on vector lanes, as `veer_lanes_{L}`.
+fn lanes<const L: usize>(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    robot: &Robot,
+    qs: &[Vec<f64>],
+) {
+    let n = robot.num_links();
+    let batches: Vec<Vec<[f64; L]>> = qs
+        .chunks_exact(L)
+        .map(|c| {
+            (0..c[0].len())
+                .map(|v| std::array::from_fn(|k| c[k][v]))
+                .collect()
+        })
+        .collect();
+    let per_iteration = 8 / L;
+    let mut poses = vec![PoseLanes::<L>::IDENTITY; n];
+    let mut i = 0;
+    g.bench_function(format!("veer_lanes_{L}"), |b| {
+        b.iter(|| {
+            i = (i + per_iteration) % (batches.len() - per_iteration + 1);
+            for q in &batches[i..i + per_iteration] {
+                robot.fk_lanes_unchecked(black_box(q), &mut poses, n);
+                black_box(&poses);
+            }
+        })
+    });
+}
+
 fn fk(c: &mut Criterion) {
     let robot = Robot::from_urdf_file(URDF_PATH).unwrap();
     let qs = configurations(&robot, 64);
@@ -51,7 +80,6 @@ fn fk(c: &mut Criterion) {
 
     // Eight configurations: one at a time, or on 2, 4 or 8 vector lanes.
     let mut g = c.benchmark_group("fk_8_configurations_iiwa");
-    let n = robot.num_links();
     g.bench_function("veer_unchecked_one_at_a_time", |b| {
         b.iter(|| {
             i = (i + 8) & 63;
@@ -61,42 +89,9 @@ fn fk(c: &mut Criterion) {
             }
         })
     });
-    fn lanes<const L: usize>(qs: &[Vec<f64>]) -> Vec<[f64; L]> {
-        (0..qs[0].len())
-            .map(|v| std::array::from_fn(|k| qs[k][v]))
-            .collect()
-    }
-    let q2: Vec<Vec<[f64; 2]>> = (0..32).map(|k| lanes::<2>(&qs[2 * k..])).collect();
-    let q4: Vec<Vec<[f64; 4]>> = (0..16).map(|k| lanes::<4>(&qs[4 * k..])).collect();
-    let q8: Vec<Vec<[f64; 8]>> = (0..8).map(|k| lanes::<8>(&qs[8 * k..])).collect();
-    let mut p2 = vec![PoseLanes::<2>::IDENTITY; n];
-    let mut p4 = vec![PoseLanes::<4>::IDENTITY; n];
-    let mut p8 = vec![PoseLanes::<8>::IDENTITY; n];
-    g.bench_function("veer_lanes_2", |b| {
-        b.iter(|| {
-            i = (i + 4) & 31;
-            for q in &q2[i..i + 4] {
-                robot.fk_lanes_unchecked(black_box(q), &mut p2, n);
-                black_box(&p2);
-            }
-        })
-    });
-    g.bench_function("veer_lanes_4", |b| {
-        b.iter(|| {
-            i = (i + 2) & 15;
-            for q in &q4[i..i + 2] {
-                robot.fk_lanes_unchecked(black_box(q), &mut p4, n);
-                black_box(&p4);
-            }
-        })
-    });
-    g.bench_function("veer_lanes_8", |b| {
-        b.iter(|| {
-            i = (i + 1) & 7;
-            robot.fk_lanes_unchecked(black_box(&q8[i]), &mut p8, n);
-            black_box(&p8);
-        })
-    });
+    lanes::<2>(&mut g, &robot, &qs);
+    lanes::<4>(&mut g, &robot, &qs);
+    lanes::<8>(&mut g, &robot, &qs);
     g.finish();
 
     let mut g = c.benchmark_group("jacobian_ee_iiwa");

@@ -117,6 +117,16 @@ impl<const L: usize> PoseLanes<L> {
     }
 }
 
+/// `sin` and `cos` of half a revolute joint's angle `multiplier * q + offset`, in every lane.
+#[inline(always)]
+fn half_angle_sin_cos<const L: usize>(
+    q: &Lanes<L>,
+    multiplier: f64,
+    offset: f64,
+) -> (Lanes<L>, Lanes<L>) {
+    crate::trig::sin_cos_lanes(&map(|k| 0.5 * (multiplier * q[k] + offset)))
+}
+
 impl Robot {
     /// FK of `L` configurations at once: `q[v][k]` is variable `v` of configuration `k`, and
     /// `poses[i]` gets `world_from_link` of link `i` in every lane, for the first `links` links.
@@ -145,9 +155,7 @@ impl Robot {
                     multiplier,
                     offset,
                 } => {
-                    let (s, c) = crate::trig::sin_cos_lanes::<L>(&map(|k| {
-                        0.5 * (multiplier * q[var][k] + offset)
-                    }));
+                    let (s, c) = half_angle_sin_cos(&q[var], multiplier, offset);
                     PoseLanes {
                         rotation: [
                             map(|k| f.w * c[k] - f.k * s[k]),
@@ -164,9 +172,7 @@ impl Robot {
                     multiplier,
                     offset,
                 } => {
-                    let (s, c) = crate::trig::sin_cos_lanes::<L>(&map(|k| {
-                        0.5 * (multiplier * q[var][k] + offset)
-                    }));
+                    let (s, c) = half_angle_sin_cos(&q[var], multiplier, offset);
                     let r = PoseLanes {
                         rotation: [
                             c,
