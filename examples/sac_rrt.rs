@@ -1,8 +1,10 @@
-//! The main job: SAC with RRT guidance on the paper's scene, with the paper's hyperparameters.
+//! The main job: SAC with RRT guidance on the paper's scene, with the paper's hyperparameters,
+//! in the best configuration of the paper's architecture measured (see `DEFAULT_VARIANT`).
 //!
 //! ```text
-//! cargo run --release --example sac_rrt                    # 100,000 steps, as the paper
-//! cargo run --release --example sac_rrt -- --steps 2000    # a first look, under two minutes
+//! cargo run --release --example sac_rrt                    # 100,000 steps, the best variant
+//! cargo run --release --example sac_rrt -- --paper         # the paper's literal configuration
+//! cargo run --release --example sac_rrt -- --steps 2000    # a first look, about a minute
 //! cargo run --release --example sac_rrt -- --guidance residual --seed 1
 //! ```
 //!
@@ -14,7 +16,15 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Parser;
-use veer::experiments::{Algo, RunConfig, TrainOptions, parse_guidance, train};
+use veer::env::GuidanceMode;
+use veer::experiments::{Algo, RunConfig, TrainOptions, apply_variant, parse_guidance, train};
+
+/// The configuration trained by default with RRT guidance, and why (docs/results.md).
+const DEFAULT_VARIANT: (&str, &str) = (
+    "demo_bc_fixedref",
+    "with the paper's literal configuration SAC reaches the target in 0% of episodes; \
+     this one (50 RRT-tracker demonstrations cloned, one reference path) is the best measured",
+);
 
 /// mimalloc: a training allocates and frees large tensors thousands of times a second.
 #[global_allocator]
@@ -38,6 +48,13 @@ struct Args {
     /// Continue the newest unfinished run of this guidance and seed.
     #[arg(long)]
     resume: bool,
+    /// Train the paper's literal configuration (no variant).
+    #[arg(long, conflicts_with = "variant")]
+    paper: bool,
+    /// A named variant of the paper's architecture (`veer train --help` lists them); default
+    /// the best measured with RRT guidance, none with other guidance.
+    #[arg(long)]
+    variant: Option<String>,
 }
 
 #[allow(unsafe_code)]
@@ -45,8 +62,25 @@ fn main() -> Result<()> {
     // SAFETY: first thing in main; no thread has been spawned.
     unsafe { veer::experiments::one_thread_per_run() };
     let args = Args::parse();
-    let mut config = RunConfig::paper(Algo::Sac, parse_guidance(&args.guidance)?, args.seed);
+    let guidance = parse_guidance(&args.guidance)?;
+    let mut config = RunConfig::paper(Algo::Sac, guidance, args.seed);
     config.total_steps = args.steps;
+    let variant = match (&args.variant, args.paper, guidance) {
+        (Some(v), _, _) => Some(v.as_str()),
+        (None, false, GuidanceMode::Rrt) => {
+            println!(
+                "configuration: {} ({})",
+                DEFAULT_VARIANT.0, DEFAULT_VARIANT.1
+            );
+            println!("the paper's literal configuration: add --paper");
+            Some(DEFAULT_VARIANT.0)
+        }
+        _ => None,
+    };
+    match variant {
+        Some(v) => apply_variant(&mut config, v)?,
+        None => println!("configuration: the paper's, guidance {}", args.guidance),
+    }
     let s = train(
         config,
         &TrainOptions {

@@ -11,7 +11,8 @@ use veer_rl::{BoxSpace, Environment, InfoMap, Step};
 use veer_rrt::JointSpace;
 
 use crate::config::{
-    ArmEnvConfig, GuidanceMode, ObservationMode, PlanObstacles, ReferenceKind, RobotSource,
+    ArmEnvConfig, GuidanceMode, ObservationMode, PlanObstacles, PositionShaping, ReferenceKind,
+    ReferenceTarget, RobotSource,
 };
 use crate::error::{EnvError, Result};
 use crate::guidance::{Planning, Reference, swept_spheres};
@@ -111,6 +112,11 @@ pub struct ArmEnv {
     k: usize,
     ee: Vector3<f64>,
     reference: Option<Reference>,
+    /// `Waypoint` guidance: the reference's thinned end-effector path, and the next one's index.
+    waypoints: Vec<Vector3<f64>>,
+    waypoint: usize,
+    /// Potential shaping: eq. 5 at the current state.
+    potential: f64,
     goal_q: Option<Vec<f64>>,
     outcome: Outcome,
     summary: EpisodeSummary,
@@ -205,6 +211,9 @@ impl ArmEnv {
             k: 0,
             ee: Vector3::zeros(),
             reference: None,
+            waypoints: Vec::new(),
+            waypoint: 0,
+            potential: 0.0,
             goal_q: None,
             outcome: Outcome::Running,
             summary: EpisodeSummary::default(),
@@ -416,7 +425,10 @@ impl ArmEnv {
         let mut rng_phase = stream(seed, STREAM_PHASE);
         self.rng_noise = stream(seed, STREAM_ACTION_NOISE);
         self.rng_explore = stream(seed, STREAM_EXPLORATION);
-        self.rng_plan = stream(seed, STREAM_PLANNER);
+        self.rng_plan = stream(
+            self.config.guidance.plan_seed.unwrap_or(seed),
+            STREAM_PLANNER,
+        );
         self.rng_episodes = stream(seed, STREAM_EPISODES);
         let common = if self.config.randomize_phase {
             rng_phase.random::<f64>()
@@ -457,6 +469,12 @@ impl ArmEnv {
         }
         self.robot.fk_unchecked(&self.q, &mut self.poses);
         self.ee = self.poses[self.ee_link].translation.vector;
+        self.set_waypoints();
+        self.advance_waypoint();
+        self.potential = position_reward(
+            &self.config.reward,
+            (self.current_target(0) - self.ee).norm(),
+        );
         self.update_spheres();
         self.model.per_sphere_min_signed_distance_unchecked(
             &self.poses,
@@ -487,15 +505,67 @@ impl ArmEnv {
     }
 
     fn current_target(&self, k: usize) -> Vector3<f64> {
+        if self.config.guidance.reference_target == ReferenceTarget::Waypoint {
+            return self
+                .waypoints
+                .get(self.waypoint)
+                .copied()
+                .unwrap_or(self.target);
+        }
         match &self.reference {
             Some(r) if k < r.end_step() => r.ee_at(k),
             _ => self.target,
         }
     }
 
+    /// `Waypoint` guidance: the reference's end-effector path thinned to the spacing, without
+    /// its start, ending at the target (as `paper_env.py` builds them).
+    fn set_waypoints(&mut self) {
+        self.waypoints.clear();
+        self.waypoint = 0;
+        let g = &self.config.guidance;
+        if g.reference_target != ReferenceTarget::Waypoint {
+            return;
+        }
+        if let Some(r) = &self.reference {
+            let path = r.ee_path_m();
+            let mut last = path.first().copied().unwrap_or(self.ee);
+            for p in path.iter().skip(1) {
+                if (p - last).norm() >= g.waypoint_spacing_m {
+                    self.waypoints.push(*p);
+                    last = *p;
+                }
+            }
+            match self.waypoints.last_mut() {
+                Some(w) if (*w - self.target).norm() < 0.5 * g.waypoint_spacing_m => {
+                    *w = self.target
+                }
+                _ => self.waypoints.push(self.target),
+            }
+        } else {
+            self.waypoints.push(self.target);
+        }
+    }
+
+    /// `Waypoint` guidance: moves on past every waypoint the end effector is within tolerance of.
+    fn advance_waypoint(&mut self) {
+        let tol = self.config.guidance.waypoint_tolerance_m;
+        while self.waypoint + 1 < self.waypoints.len()
+            && (self.waypoints[self.waypoint] - self.ee).norm() <= tol
+        {
+            self.waypoint += 1;
+        }
+    }
+
     /// The tracking controller's joint velocity towards the reference's next step, rad/s
     /// (feed-forward plus proportional feedback, limited to the agent's full speed).
     pub fn tracking_velocity(&self, out: &mut [f64]) {
+        self.tracking_velocity_between(self.k, self.k + 1, out);
+    }
+
+    /// Like [`ArmEnv::tracking_velocity`], towards the reference's steps `now` and `next`
+    /// instead of the current and next ones (`now == next` holds the reference's pose at `now`).
+    pub fn tracking_velocity_between(&self, now: usize, next: usize, out: &mut [f64]) {
         let Some(r) = &self.reference else {
             out.fill(0.0);
             return;
@@ -503,7 +573,7 @@ impl ArmEnv {
         let dt = self.config.dt_s;
         let vmax = self.config.action.scale * self.config.action.radps_per_unit;
         let gain = self.config.guidance.tracking_gain_per_s;
-        let (now, next) = (r.q_at(self.k), r.q_at(self.k + 1));
+        let (now, next) = (r.q_at(now), r.q_at(next));
         for (i, o) in out.iter_mut().enumerate() {
             let ff = (next[i] - now[i]) / dt;
             *o = (ff + gain * (now[i] - self.q[i])).clamp(-vmax, vmax);
@@ -591,6 +661,7 @@ impl ArmEnv {
         if self.config.guidance.mode == GuidanceMode::Replan {
             self.maybe_replan();
         }
+        self.advance_waypoint();
         let c = &self.config;
         let min_d = self.dists.iter().copied().fold(f64::INFINITY, f64::min);
         let collision = min_d < c.collision_margin_m;
@@ -599,8 +670,20 @@ impl ArmEnv {
         let target_distance = (self.target - self.ee).norm();
         let success = !collision && target_distance <= c.success_radius_m;
         let r = &c.reward;
+        let terminal = collision || success;
+        let (position, potential) = match r.position_shaping {
+            PositionShaping::None => (position_reward(r, to_goal.norm()), 0.0),
+            PositionShaping::Potential => {
+                let phi = if terminal {
+                    0.0
+                } else {
+                    position_reward(r, to_goal.norm())
+                };
+                (r.shaping_gamma * phi - self.potential, phi)
+            }
+        };
         let terms = RewardTerms {
-            position: position_reward(r, to_goal.norm()),
+            position,
             direction: direction_reward(r, &to_goal, &(self.ee - ee_before)),
             obstacle: obstacle_reward(r, &self.dists),
             smoothness: smoothness_reward(r, &self.info.a_hat),
@@ -625,6 +708,7 @@ impl ArmEnv {
         } else {
             Outcome::Running
         };
+        self.potential = potential;
         let s = &mut self.summary;
         s.episode_return += reward;
         s.steps = self.k;

@@ -75,6 +75,19 @@ pub enum SmoothnessNorm {
     L2,
 }
 
+/// How eq. 5's position term enters the reward.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PositionShaping {
+    /// Eq. 5 is paid on every step (the paper). Default.
+    #[default]
+    None,
+    /// Eq. 5 is a potential `Phi`, and the step pays `gamma Phi(s') - Phi(s)` (Ng, Harada and
+    /// Russell 1999), with `Phi = 0` at termination: the optimal policies are those of the
+    /// reward without the term, so hovering near the target earns nothing and only arriving pays.
+    Potential,
+}
+
 /// Eqs. 4–10 and the terminal rewards. Every constant of the paper is a field.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -89,6 +102,10 @@ pub struct RewardConfig {
     pub near_radius_m: f64,
     /// Eq. 5: `D` is floored at this value in `k / D`, m. Default 1e-3.
     pub min_distance_m: f64,
+    /// How eq. 5 enters the reward. Default none (paid every step).
+    pub position_shaping: PositionShaping,
+    /// The discount of potential-based shaping (the learner's gamma). Default 0.99.
+    pub shaping_gamma: f64,
     /// Eq. 6: weight of the clipped projection. Default 2.
     pub direction_weight: f64,
     /// Eq. 6: clip bound of `(p_target - p_ee) . n`, m. Default 2.
@@ -119,6 +136,8 @@ impl Default for RewardConfig {
             near_numerator_m: 25.0,
             near_radius_m: 0.2,
             min_distance_m: 1e-3,
+            position_shaping: PositionShaping::None,
+            shaping_gamma: 0.99,
             direction_weight: 2.0,
             direction_clip_m: 2.0,
             obstacle_divisor: 50.0,
@@ -188,6 +207,19 @@ pub enum PlanObstacles {
     Snapshot,
 }
 
+/// Which point of the reference the reward's target is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ReferenceTarget {
+    /// The end effector on the time-parameterised reference at the current time. Default.
+    #[default]
+    Timed,
+    /// The next waypoint of the reference's end-effector path, thinned to `waypoint_spacing_m`,
+    /// advancing when the end effector comes within `waypoint_tolerance_m` (the reading of
+    /// `shared/baselines/paper_env.py`); the last waypoint is the target.
+    Waypoint,
+}
+
 /// Settings of the planner-based guidance.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -212,6 +244,17 @@ pub struct GuidanceConfig {
     pub ik: IkConfig,
     /// Collision-free IK goals tried before giving up. Default 20.
     pub ik_attempts: usize,
+    /// Seed of the planner (IK goal, RRT, shortcuts) at every reset; `None` seeds it from the
+    /// episode's seed, so every episode draws its own path. With a seed and swept obstacles the
+    /// reference is the same path in every episode, a function of time alone, which the paper's
+    /// observation (`t / t_max`) then shows. Default `None`.
+    pub plan_seed: Option<u64>,
+    /// Which point of the reference the reward aims at. Default timed.
+    pub reference_target: ReferenceTarget,
+    /// `Waypoint`: least end-effector distance between consecutive waypoints, m. Default 0.15.
+    pub waypoint_spacing_m: f64,
+    /// `Waypoint`: the next waypoint is taken when the end effector is this close, m. Default 0.1.
+    pub waypoint_tolerance_m: f64,
     /// Latest arrival of a space-time plan, s after its start. Default 6.
     pub spacetime_horizon_s: f64,
     /// `Replan`: how far ahead the reference is checked against the moving obstacles, s. Default 0.5.
@@ -243,6 +286,10 @@ impl Default for GuidanceConfig {
             edge_resolution_rad: 0.02,
             ik: IkConfig::default(),
             ik_attempts: 20,
+            plan_seed: None,
+            reference_target: ReferenceTarget::Timed,
+            waypoint_spacing_m: 0.15,
+            waypoint_tolerance_m: 0.1,
             spacetime_horizon_s: 6.0,
             replan_lookahead_s: 0.5,
             replan_max: 4,
@@ -398,6 +445,16 @@ impl ArmEnvConfig {
             return bad("collision_margin_m/success_radius_m", "must be >= 0 / > 0");
         }
         let r = &self.reward;
+        let g = &self.guidance;
+        if !(r.shaping_gamma.is_finite() && (0.0..=1.0).contains(&r.shaping_gamma)) {
+            return bad("reward.shaping_gamma", "must be in [0, 1]");
+        }
+        if !pos(g.waypoint_spacing_m) || !nonneg(g.waypoint_tolerance_m) {
+            return bad(
+                "guidance",
+                "waypoint_spacing_m must be > 0, waypoint_tolerance_m >= 0",
+            );
+        }
         if !pos(r.min_distance_m)
             || !pos(r.obstacle_divisor)
             || !pos(r.posture_divisor)
@@ -408,7 +465,6 @@ impl ArmEnvConfig {
                 "min_distance_m, divisors must be > 0, exploration_std >= 0",
             );
         }
-        let g = &self.guidance;
         if !pos(g.reference_speed_radps) || !pos(g.edge_resolution_rad) || !nonneg(g.clearance_m) {
             return bad(
                 "guidance",

@@ -28,7 +28,8 @@ mod vec_env;
 pub use arm_env::{ArmEnv, EpisodeSummary, Outcome, StepInfo};
 pub use config::{
     ActionConfig, ArmEnvConfig, GuidanceConfig, GuidanceMode, ObservationMode, ObstacleConfig,
-    PlanObstacles, ReferenceKind, RewardConfig, RobotSource, SmoothnessNorm,
+    PlanObstacles, PositionShaping, ReferenceKind, ReferenceTarget, RewardConfig, RobotSource,
+    SmoothnessNorm,
 };
 pub use error::{EnvError, Result};
 pub use guidance::Reference;

@@ -19,6 +19,13 @@ pub enum ScriptedPolicy {
     /// Tracks the guidance reference (feed-forward plus feedback); zero in residual mode, where
     /// the environment adds the tracker itself.
     Reference,
+    /// Tracks the reference up to its last pose farther than `standoff_mm` millimetres from the
+    /// target, then holds that pose: the hovering that a reward paid every step can prefer to
+    /// arriving. Not for residual mode.
+    Hover {
+        /// Distance from the target at which the arm stops, mm.
+        standoff_mm: u32,
+    },
 }
 
 impl ScriptedPolicy {
@@ -44,6 +51,23 @@ impl ScriptedPolicy {
                     } else {
                         0.0
                     };
+                }
+            }
+            ScriptedPolicy::Hover { standoff_mm } => {
+                let mut v = vec![0.0; action.len()];
+                if let Some(r) = env.reference() {
+                    let standoff = *standoff_mm as f64 * 1e-3;
+                    let target = env.target_m();
+                    let stop = r
+                        .ee_path_m()
+                        .iter()
+                        .position(|p| (p - target).norm() <= standoff)
+                        .map_or(r.end_step(), |k| k.saturating_sub(1));
+                    let k = env.step_index();
+                    env.tracking_velocity_between(k.min(stop), (k + 1).min(stop), &mut v);
+                }
+                for (a, v) in action.iter_mut().zip(&v) {
+                    *a = (v / full).clamp(-1.0, 1.0) as f32;
                 }
             }
             ScriptedPolicy::Reference => {

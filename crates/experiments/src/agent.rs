@@ -4,7 +4,7 @@ use std::path::Path;
 
 use rand_chacha::ChaCha8Rng;
 use veer_ddpg::Ddpg;
-use veer_env::ArmEnv;
+use veer_env::{ArmEnv, ScriptedPolicy};
 use veer_rl::candle::Device;
 use veer_rl::{Callback, Environment, Policy, TrainState};
 use veer_sac::Sac;
@@ -59,6 +59,43 @@ impl Agent {
         Ok(match self {
             Agent::Sac(a) => a.learn(env, total_steps, callbacks)?,
             Agent::Ddpg(a) => a.learn(env, total_steps, callbacks)?,
+        })
+    }
+
+    /// Runs `episodes` episodes of the RRT reference tracker on `env` and keeps them as the
+    /// agent's demonstrations (see [`veer_rl::OffPolicyTrainer::collect_demonstrations`]).
+    pub fn collect_demonstrations(
+        &mut self,
+        env: &mut ArmEnv,
+        episodes: usize,
+    ) -> Result<veer_rl::DemoSummary> {
+        let trainer = match self {
+            Agent::Sac(a) => &mut a.trainer,
+            Agent::Ddpg(a) => &mut a.trainer,
+        };
+        // The tracker draws no random numbers; the generator is only the policy's signature.
+        let mut rng = veer_rl::rng_stream(0, 0);
+        let mut teacher = |env: &mut ArmEnv, _obs: &[f32], action: &mut [f32]| {
+            ScriptedPolicy::Reference
+                .act(env, &mut rng, action)
+                .map_err(veer_rl::Error::environment)
+        };
+        Ok(trainer.collect_demonstrations(env, episodes, &mut teacher)?)
+    }
+
+    /// The critic's value of `action_scaled` (in `[-1, 1]`) at `obs` (`min(Q1, Q2)` for SAC).
+    pub fn q_value(&self, obs: &[f32], action_scaled: &[f32]) -> Result<f64> {
+        Ok(match self {
+            Agent::Sac(a) => a.nets.q_value(obs, action_scaled)?,
+            Agent::Ddpg(a) => a.nets.q_value(obs, action_scaled)?,
+        })
+    }
+
+    /// SAC's actor log standard deviations at `obs`; `None` for DDPG.
+    pub fn log_std(&self, obs: &[f32]) -> Result<Option<Vec<f32>>> {
+        Ok(match self {
+            Agent::Sac(a) => Some(a.nets.log_std(obs)?),
+            Agent::Ddpg(_) => None,
         })
     }
 

@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use indicatif::MultiProgress;
 use veer_env::GuidanceMode;
 
-use crate::config::{Algo, RunConfig};
+use crate::config::{Algo, RunConfig, apply_variant, parse_guidance, scenario_name};
 use crate::report::{ReportFiles, write_report};
 use crate::train::{RunSummary, TrainOptions, train};
 use crate::{Error, Result};
@@ -20,11 +20,79 @@ pub const PAPER_SCENARIOS: [(Algo, GuidanceMode); 4] = [
     (Algo::Ddpg, GuidanceMode::None),
 ];
 
+/// One row of a comparison: algorithm, guidance and, for a named configuration of
+/// [`crate::VARIANTS`], its name.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Scenario {
+    /// The algorithm.
+    pub algo: Algo,
+    /// The guidance mode.
+    pub guidance: GuidanceMode,
+    /// The variant, if not the literal configuration.
+    pub variant: Option<String>,
+}
+
+impl Scenario {
+    /// The literal configuration of `algo` with `guidance`.
+    pub fn new(algo: Algo, guidance: GuidanceMode) -> Self {
+        Scenario {
+            algo,
+            guidance,
+            variant: None,
+        }
+    }
+
+    /// Parses a scenario name as runs are named: `sac`, `ddpg_rrt`, `sac_residual`,
+    /// `sac_rrt_demo_bc` (algorithm, then guidance unless none, then the variant).
+    pub fn parse(s: &str) -> Result<Self> {
+        let (algo, rest) = s.split_once('_').unwrap_or((s, "none"));
+        let algo = match algo {
+            "sac" => Algo::Sac,
+            "ddpg" => Algo::Ddpg,
+            _ => {
+                return Err(Error::Config(format!(
+                    "unknown scenario {s:?}: use sac_rrt, sac, ddpg_rrt, ddpg, sac_residual, \
+                     sac_rrt_<variant>, ..."
+                )));
+            }
+        };
+        let (guidance, variant) = match rest.split_once('_') {
+            Some((g, v)) => (parse_guidance(g)?, Some(v.to_string())),
+            None => (parse_guidance(rest)?, None),
+        };
+        Ok(Scenario {
+            algo,
+            guidance,
+            variant,
+        })
+    }
+
+    /// The scenario's name, as [`RunConfig::scenario`] spells it.
+    pub fn name(&self) -> String {
+        let base = scenario_name(self.algo, self.guidance);
+        match &self.variant {
+            Some(v) => format!("{base}_{v}"),
+            None => base,
+        }
+    }
+
+    /// `base` set to this scenario.
+    pub fn config(&self, base: &RunConfig) -> Result<RunConfig> {
+        let mut c = base.clone();
+        c.algo = self.algo;
+        c.env.guidance.mode = self.guidance;
+        if let Some(v) = &self.variant {
+            apply_variant(&mut c, v)?;
+        }
+        Ok(c)
+    }
+}
+
 /// What to compare.
 #[derive(Debug, Clone)]
 pub struct CompareOptions {
-    /// The scenarios (algorithm, guidance).
-    pub scenarios: Vec<(Algo, GuidanceMode)>,
+    /// The scenarios.
+    pub scenarios: Vec<Scenario>,
     /// Seeds `first_seed .. first_seed + seeds` of each scenario.
     pub seeds: u64,
     /// The first seed.
@@ -46,12 +114,10 @@ pub struct CompareOptions {
 pub fn compare(opts: &CompareOptions) -> Result<(Vec<RunSummary>, ReportFiles)> {
     let mut jobs: Vec<RunConfig> = Vec::new();
     for seed in opts.first_seed..opts.first_seed + opts.seeds {
-        for &(algo, guidance) in &opts.scenarios {
-            let mut c = opts.base.clone();
-            c.algo = algo;
+        for scenario in &opts.scenarios {
+            let mut c = scenario.config(&opts.base)?;
             c.seed = seed;
             c.threads = 1;
-            c.env.guidance.mode = guidance;
             jobs.push(c);
         }
     }
@@ -105,4 +171,46 @@ pub fn compare(opts: &CompareOptions) -> Result<(Vec<RunSummary>, ReportFiles)> 
         )));
     }
     Ok((done, report))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::VARIANTS;
+
+    #[test]
+    fn scenario_names_parse_back() {
+        for name in ["sac", "ddpg_rrt", "sac_residual", "ddpg", "sac_spacetime"] {
+            assert_eq!(Scenario::parse(name).unwrap().name(), name);
+        }
+        for (v, _) in VARIANTS {
+            for algo in ["sac", "ddpg"] {
+                let name = format!("{algo}_rrt_{v}");
+                let s = Scenario::parse(&name).unwrap();
+                assert_eq!(s.variant.as_deref(), Some(v));
+                assert_eq!(s.name(), name);
+                // The run a comparison trains is named the same.
+                assert_eq!(s.config(&RunConfig::default()).unwrap().scenario(), name);
+            }
+        }
+        assert!(Scenario::parse("ppo_rrt").is_err());
+        assert!(Scenario::parse("sac_sideways").is_err());
+        let s = Scenario::parse("sac_rrt_nonsense").unwrap();
+        assert!(s.config(&RunConfig::default()).is_err());
+    }
+
+    #[test]
+    fn every_variant_changes_the_configuration_and_resolves() {
+        let paper = RunConfig::default();
+        for (v, _) in VARIANTS {
+            let mut c = paper.clone();
+            apply_variant(&mut c, v).unwrap();
+            let named = RunConfig {
+                variant: None,
+                ..c.clone()
+            };
+            assert_ne!(named, paper, "{v} changes nothing");
+            c.resolved().unwrap();
+        }
+    }
 }

@@ -96,6 +96,99 @@ pub struct RunConfig {
     pub sac: SacConfig,
     /// DDPG's settings (used when `algo = "ddpg"`).
     pub ddpg: DdpgConfig,
+    /// The name of the configuration when it is not the paper's literal one (see [`VARIANTS`]):
+    /// the scenario is then `{algo}_{guidance}_{variant}`. Default none.
+    pub variant: Option<String>,
+    /// Episodes of the RRT reference tracker (`ScriptedPolicy::Reference`) run before training
+    /// and kept as demonstrations, which minibatches and the actor's loss then use as `sac.demo`
+    /// or `ddpg.demo` say. The learned policy acts alone. Needs guidance. Default 0.
+    pub demo_episodes: usize,
+}
+
+/// The named configurations of the paper's architecture (SAC or DDPG outputs the joint
+/// velocities, no tracker; the RRT path reaches the agent through its observation, its reward
+/// and, in the `demo` ones, demonstrations), with what each changes. `docs/results.md` has
+/// their screening.
+pub const VARIANTS: [(&str, &str); 10] = [
+    (
+        "fixedref",
+        "the planner seeded the same at every reset: one reference path, a function of time",
+    ),
+    (
+        "potential",
+        "eq. 5 as a potential: the step pays gamma Phi(s') - Phi(s), so hovering earns nothing",
+    ),
+    (
+        "waypoint",
+        "the reward aims at the next waypoint of the reference, advancing within 0.1 m",
+    ),
+    (
+        "tuned",
+        "SAC's temperature tuned (from 1.0), not fixed at 0.1",
+    ),
+    (
+        "extended",
+        "the extended observation: end effector, targets, obstacle velocities",
+    ),
+    (
+        "demo",
+        "50 episodes of the reference tracker in the replay buffer, then the learner alone",
+    ),
+    (
+        "demo_bc",
+        "50 tracker episodes kept apart, a quarter of every batch, and cloned (weight 0.4 |Q|)",
+    ),
+    ("demo_bc_fixedref", "demo_bc with the fixedref reference"),
+    (
+        "demo_bc_fixedref_potential",
+        "demo_bc_fixedref with the potential reward: arriving, not hovering, is what pays",
+    ),
+    (
+        "demo_bcq_fixedref",
+        "demo_bc_fixedref cloning only where the critic prefers the teacher (Q-filter)",
+    ),
+];
+
+/// Applies the named variant of [`VARIANTS`] to `config` and names it so.
+pub fn apply_variant(config: &mut RunConfig, name: &str) -> Result<()> {
+    let demos = |c: &mut RunConfig, bc: bool, q_filter: bool| {
+        c.demo_episodes = 50;
+        let demo = veer_rl::DemoConfig {
+            batch_share: bc.then_some(0.25),
+            bc_weight: if bc { 0.4 } else { 0.0 },
+            q_filter,
+        };
+        // Learning from the first step: the demonstrations are the warm-up.
+        c.sac.learning_starts = 0;
+        c.ddpg.learning_starts = 0;
+        c.sac.demo = demo.clone();
+        c.ddpg.demo = demo;
+    };
+    match name {
+        "fixedref" => config.env.guidance.plan_seed = Some(0),
+        "potential" => config.env.reward.position_shaping = veer_env::PositionShaping::Potential,
+        "waypoint" => config.env.guidance.reference_target = veer_env::ReferenceTarget::Waypoint,
+        "tuned" => config.sac.ent_coef = veer_sac::EntCoef::Auto { initial: 1.0 },
+        "extended" => config.env.observation = veer_env::ObservationMode::Extended,
+        "demo" => demos(config, false, false),
+        "demo_bc" => demos(config, true, false),
+        "demo_bc_fixedref" | "demo_bcq_fixedref" | "demo_bc_fixedref_potential" => {
+            demos(config, true, name == "demo_bcq_fixedref");
+            config.env.guidance.plan_seed = Some(0);
+            if name == "demo_bc_fixedref_potential" {
+                config.env.reward.position_shaping = veer_env::PositionShaping::Potential;
+            }
+        }
+        _ => {
+            let names: Vec<&str> = VARIANTS.iter().map(|(n, _)| *n).collect();
+            return Err(Error::Config(format!(
+                "unknown variant {name:?}: use one of {}",
+                names.join(", ")
+            )));
+        }
+    }
+    config.variant = Some(name.to_string());
+    Ok(())
 }
 
 impl Default for RunConfig {
@@ -113,6 +206,8 @@ impl Default for RunConfig {
             env: ArmEnvConfig::paper().with_guidance(GuidanceMode::Rrt),
             sac: SacConfig::paper(),
             ddpg: DdpgConfig::paper(),
+            variant: None,
+            demo_episodes: 0,
         }
     }
 }
@@ -151,7 +246,11 @@ impl RunConfig {
 
     /// The scenario's name (`sac_rrt`, `sac`, `ddpg_rrt`, `ddpg`, `sac_residual`, ...).
     pub fn scenario(&self) -> String {
-        scenario_name(self.algo, self.guidance())
+        let base = scenario_name(self.algo, self.guidance());
+        match &self.variant {
+            Some(v) => format!("{base}_{v}"),
+            None => base,
+        }
     }
 
     /// Copies the run's seed into the algorithm's config and checks every value.
@@ -170,6 +269,18 @@ impl RunConfig {
             return Err(Error::Config(
                 "final_eval_episodes must be at least 1".into(),
             ));
+        }
+        if self.demo_episodes > 0 && self.guidance() == GuidanceMode::None {
+            return Err(Error::Config(
+                "demo_episodes needs guidance: the teacher tracks the RRT reference".into(),
+            ));
+        }
+        if let Some(v) = &self.variant
+            && (v.is_empty() || !v.chars().all(|c| c.is_ascii_alphanumeric() || c == '_'))
+        {
+            return Err(Error::Config(format!(
+                "variant {v:?} must be letters, digits and underscores"
+            )));
         }
         self.env.validate()?;
         Ok(self)

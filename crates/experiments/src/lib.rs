@@ -19,6 +19,7 @@
 mod agent;
 pub mod compare;
 pub mod config;
+pub mod diagnose;
 mod error;
 pub mod evaluation;
 pub mod logs;
@@ -27,8 +28,10 @@ pub mod report;
 pub mod train;
 
 pub use agent::Agent;
-pub use compare::{CompareOptions, PAPER_SCENARIOS, compare};
-pub use config::{Algo, RunConfig, guidance_name, parse_guidance, scenario_name};
+pub use compare::{CompareOptions, PAPER_SCENARIOS, Scenario, compare};
+pub use config::{
+    Algo, RunConfig, VARIANTS, apply_variant, guidance_name, parse_guidance, scenario_name,
+};
 pub use error::{Error, Result};
 pub use evaluation::{EpisodeTrace, EvalStats, Evaluation};
 pub use report::{ReportFiles, ScenarioRow, write_report};

@@ -23,6 +23,8 @@ pub const EVAL_FINAL_JSON: &str = "eval_final.json";
 pub const SUMMARY_JSON: &str = "summary.json";
 /// The final model.
 pub const MODEL: &str = "model";
+/// What the demonstrations were (episodes, transitions, mean return), for runs that have them.
+pub const DEMOS_JSON: &str = "demos.json";
 /// Traces kept by the final evaluation.
 pub const FINAL_TRACES: usize = 5;
 
@@ -198,7 +200,14 @@ pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
     let eval_env = ArmEnv::new(config.env.clone())?;
     let mut agent = match latest_checkpoint(&dir) {
         Some(ckpt) => Agent::load(config.algo, &ckpt)?,
-        None => Agent::new(&config, &env)?,
+        None => {
+            let mut agent = Agent::new(&config, &env)?;
+            if config.demo_episodes > 0 {
+                let demos = agent.collect_demonstrations(&mut env, config.demo_episodes)?;
+                write_json(&dir.join(DEMOS_JSON), &demos)?;
+            }
+            agent
+        }
     };
     let start = agent.state().num_timesteps;
     truncate_logs(&dir, start)?;

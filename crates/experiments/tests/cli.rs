@@ -77,12 +77,20 @@ fn checkpointed_step(out: &Path) -> u64 {
         .unwrap_or(0)
 }
 
+/// With demonstrations (the `demo_bc` variant), so that they too survive the kills.
 #[test]
 fn interrupted_and_resumed_run_equals_uninterrupted_run() {
     let dir = scratch("resume");
     let config = write_config(&dir);
     let (a, b) = (dir.join("a"), dir.join("b"));
+    let train_cmd = |config: &Path, out: &Path| {
+        let mut c = train_cmd(config, out);
+        c.args(["--variant", "demo_bc"]);
+        c
+    };
     assert!(train_cmd(&config, &a).status().unwrap().success());
+    let demos = std::fs::read_to_string(only_run(&a).join("demos.json")).unwrap();
+    assert!(demos.contains("\"episodes\": 50"), "{demos}");
 
     // Kill the second run twice, at different points, with SIGKILL.
     let mut child = train_cmd(&config, &b).spawn().unwrap();
@@ -180,13 +188,44 @@ fn finished_run_reports_evaluates_and_refuses_bad_input() {
         + v["timeout_rate"].as_f64().unwrap();
     assert!((rates - 1.0).abs() < 1e-12);
 
+    // The diagnosis: the critic at the start state and the scripted policies' values.
+    let o = Command::new(VEER)
+        .args(["diagnose", "--episodes", "2", "--run"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(
+        v["mean_q_start"].is_number() && v["mean_log_std"].is_number(),
+        "{v}"
+    );
+    assert_eq!(v["learned"]["episodes"], 2);
+    let names: Vec<&str> = v["scripted"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["policy"].as_str().unwrap())
+        .collect();
+    assert_eq!(names[..2], ["reference", "hover_100mm"]);
+
     // `report` again on the folder of runs.
     let o = Command::new(VEER).arg("report").arg(&out).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.join("report.md").is_file());
 
-    let bad: [&[&str]; 4] = [
+    let bad: [&[&str]; 6] = [
         &["train", "--guidance", "sideways", "--steps", "10"],
+        &["train", "--variant", "sideways", "--steps", "10"],
+        &[
+            "train",
+            "--variant",
+            "demo",
+            "--guidance",
+            "none",
+            "--steps",
+            "10",
+        ],
         &["train", "--steps", "0"],
         &["eval", "--run", "/nonexistent/veer-run"],
         &["report", "/nonexistent/veer-runs"],

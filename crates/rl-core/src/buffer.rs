@@ -25,6 +25,22 @@ pub struct Batch {
     pub terminated: Vec<f32>,
     /// Number of transitions.
     pub len: usize,
+    /// The first `demo_rows` rows are demonstrations (see [`ReplayBuffer::sample_mixed_into`]);
+    /// 0 for a batch of the replay buffer alone.
+    pub demo_rows: usize,
+}
+
+impl Batch {
+    /// Empties the batch, keeping its allocations.
+    pub fn clear(&mut self) {
+        self.obs.clear();
+        self.actions.clear();
+        self.rewards.clear();
+        self.next_obs.clear();
+        self.terminated.clear();
+        self.len = 0;
+        self.demo_rows = 0;
+    }
 }
 
 /// A ring buffer of transitions `(obs, action, reward, next_obs, terminated)` in flat `f32` arrays.
@@ -202,23 +218,82 @@ impl ReplayBuffer {
                 needed: batch_size.max(1),
             });
         }
-        let (o, a) = (self.obs_dim, self.act_dim);
-        out.obs.clear();
-        out.actions.clear();
-        out.rewards.clear();
-        out.next_obs.clear();
-        out.terminated.clear();
+        out.clear();
         for _ in 0..batch_size {
-            let i = rng.random_range(0..self.len);
-            out.obs.extend_from_slice(&self.obs[i * o..(i + 1) * o]);
-            out.next_obs
-                .extend_from_slice(&self.next_obs[i * o..(i + 1) * o]);
-            out.actions
-                .extend_from_slice(&self.actions[i * a..(i + 1) * a]);
-            out.rewards.push(self.rewards[i]);
-            out.terminated.push(self.terminated[i]);
+            self.push_row_into(rng.random_range(0..self.len), out);
         }
-        out.len = batch_size;
+        Ok(())
+    }
+
+    /// Appends row `i` to `out`.
+    fn push_row_into(&self, i: usize, out: &mut Batch) {
+        let (o, a) = (self.obs_dim, self.act_dim);
+        out.obs.extend_from_slice(&self.obs[i * o..(i + 1) * o]);
+        out.next_obs
+            .extend_from_slice(&self.next_obs[i * o..(i + 1) * o]);
+        out.actions
+            .extend_from_slice(&self.actions[i * a..(i + 1) * a]);
+        out.rewards.push(self.rewards[i]);
+        out.terminated.push(self.terminated[i]);
+        out.len += 1;
+    }
+
+    /// Samples `batch_size` transitions with replacement from this buffer and the
+    /// demonstrations `demos` (same dimensions) into `out`, demonstration rows first
+    /// (`out.demo_rows` of them). With `demo_share = Some(s)`, `round(s * batch_size)` rows come
+    /// from `demos` (DDPGfD's fixed share); with `None`, every row is drawn uniformly from both
+    /// buffers together, as if the demonstrations were in this one. Either buffer may be empty
+    /// as long as the rows asked of it can be drawn.
+    pub fn sample_mixed_into(
+        &self,
+        demos: &ReplayBuffer,
+        demo_share: Option<f64>,
+        batch_size: usize,
+        rng: &mut impl Rng,
+        out: &mut Batch,
+    ) -> Result<()> {
+        if demos.obs_dim != self.obs_dim || demos.act_dim != self.act_dim {
+            return Err(Error::DimensionMismatch {
+                what: "demonstrations vs replay buffer",
+                expected: self.obs_dim + self.act_dim,
+                got: demos.obs_dim + demos.act_dim,
+            });
+        }
+        let total = self.len + demos.len;
+        if total == 0 || batch_size == 0 {
+            return Err(Error::BufferTooSmall {
+                len: total,
+                needed: batch_size.max(1),
+            });
+        }
+        out.clear();
+        match demo_share {
+            Some(share) => {
+                let k =
+                    ((share.clamp(0.0, 1.0) * batch_size as f64).round() as usize).min(batch_size);
+                let k = if self.len == 0 { batch_size } else { k };
+                let k = if demos.len == 0 { 0 } else { k };
+                for _ in 0..k {
+                    demos.push_row_into(rng.random_range(0..demos.len), out);
+                }
+                for _ in k..batch_size {
+                    self.push_row_into(rng.random_range(0..self.len), out);
+                }
+                out.demo_rows = k;
+            }
+            None => {
+                let picks: Vec<usize> = (0..batch_size)
+                    .map(|_| rng.random_range(0..total))
+                    .collect();
+                for &i in picks.iter().filter(|&&i| i < demos.len) {
+                    demos.push_row_into(i, out);
+                }
+                out.demo_rows = out.len;
+                for &i in picks.iter().filter(|&&i| i >= demos.len) {
+                    self.push_row_into(i - demos.len, out);
+                }
+            }
+        }
         Ok(())
     }
 

@@ -21,6 +21,7 @@
 mod buffer;
 pub mod callback;
 pub mod checkpoint;
+pub mod demo;
 pub mod dense;
 mod env;
 mod error;
@@ -42,6 +43,7 @@ pub use callback::{
     Callback, CheckpointCallback, Control, EpisodeEnd, EvalCallback, MetricsCallback, StepInfo,
     StopOnThreshold,
 };
+pub use demo::DemoConfig;
 pub use env::{EnvCheckReport, Environment, InfoMap, Step, check_env};
 pub use error::{Error, Result};
 pub use eval::{EvalResult, Policy, evaluate, mean_std};
@@ -53,7 +55,8 @@ pub use pool::join;
 pub use space::BoxSpace;
 pub use toy::{ToyReach, ToyReachError};
 pub use trainer::{
-    LoopConfig, OffPolicyAgent, OffPolicyTrainer, TrainState, TrainerView, rng_stream, streams,
+    DemoSummary, LoopConfig, OffPolicyAgent, OffPolicyTrainer, TrainState, TrainerView,
+    demo_episode_seed, rng_stream, streams,
 };
 
 static NUM_THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);

@@ -34,6 +34,12 @@ pub mod names {
     pub const EVAL_MEAN_RETURN: &str = "eval/mean_return";
     /// Standard deviation of evaluation returns.
     pub const EVAL_STD_RETURN: &str = "eval/std_return";
+    /// Behaviour-cloning loss on the batch's demonstration rows (unweighted).
+    pub const BC_LOSS: &str = "losses/bc_loss";
+    /// Share of the batch's demonstration rows that the Q-filter let the policy clone.
+    pub const BC_CLONED: &str = "losses/bc_cloned_share";
+    /// Entropy estimate of the policy on the batch, `-mean log π(a|s)` (SAC).
+    pub const ENTROPY: &str = "losses/entropy";
 }
 
 /// A destination for scalar metrics.

@@ -74,6 +74,11 @@ pub struct LoopConfig {
     pub buffer_size: usize,
     /// Metrics of the update are reported every this many updates.
     pub log_interval_updates: u64,
+    /// With demonstrations ([`OffPolicyTrainer::collect_demonstrations`]): the share of each
+    /// minibatch drawn from them (DDPGfD), or `None` to draw from both buffers as one. Default
+    /// `None`.
+    #[serde(default)]
+    pub demo_batch_share: Option<f64>,
 }
 
 /// Everything besides weights, optimiser state and buffer that a resumed run needs to continue
@@ -145,6 +150,30 @@ struct TrainerFile {
     config: LoopConfig,
     state: TrainState,
     has_buffer: bool,
+    #[serde(default)]
+    has_demos: bool,
+}
+
+/// The file of the demonstrations in a checkpoint.
+const DEMOS_BIN: &str = "demos.bin";
+
+/// What [`OffPolicyTrainer::collect_demonstrations`] gathered.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DemoSummary {
+    /// Episodes run.
+    pub episodes: usize,
+    /// Transitions kept.
+    pub transitions: usize,
+    /// Episodes that ended by termination (not by the time limit).
+    pub terminated: usize,
+    /// Mean undiscounted return per episode.
+    pub mean_return: f64,
+}
+
+/// The reset seed of demonstration episode `i` of a run with master `seed`: apart from the
+/// training episodes' seeds (and from small evaluation seeds) with overwhelming probability.
+pub fn demo_episode_seed(seed: u64, i: u64) -> u64 {
+    splitmix64(splitmix64(seed ^ 0xDE30_57A7_10A5_0000) ^ splitmix64(i))
 }
 
 /// The off-policy loop: collects transitions into a [`ReplayBuffer`], trains the agent, calls
@@ -162,6 +191,8 @@ pub struct OffPolicyTrainer {
     pub buffer: ReplayBuffer,
     /// Counters and random streams.
     pub state: TrainState,
+    /// Transitions of a teacher, kept apart from `buffer` and never overwritten.
+    pub demos: Option<ReplayBuffer>,
     batch: Batch,
 }
 
@@ -203,6 +234,7 @@ impl OffPolicyTrainer {
             config,
             buffer,
             state,
+            demos: None,
             batch: Batch::default(),
         })
     }
@@ -229,13 +261,18 @@ impl OffPolicyTrainer {
         let agent_dir = tmp.join("agent");
         std::fs::create_dir_all(&agent_dir).map_err(|e| Error::io(&agent_dir, e))?;
         agent.save_model(&agent_dir)?;
+        let demos = self.demos.as_ref().filter(|_| with_buffer);
         if with_buffer {
             self.buffer.save(tmp.join("replay.bin"))?;
+        }
+        if let Some(d) = demos {
+            d.save(tmp.join(DEMOS_BIN))?;
         }
         let file = TrainerFile {
             config: self.config.clone(),
             state: self.state.clone(),
             has_buffer: with_buffer,
+            has_demos: demos.is_some(),
         };
         write_json(&tmp.join("trainer.json"), &file)?;
         if dir.exists() {
@@ -279,12 +316,33 @@ impl OffPolicyTrainer {
                 reason: "checkpoint has no replay buffer; use load_checkpoint_with_dims".into(),
             });
         };
+        let demos = Self::load_demos(dir, &file, &buffer)?;
         Ok(Self {
             config: file.config,
             buffer,
             state: file.state,
+            demos,
             batch: Batch::default(),
         })
+    }
+
+    /// The checkpoint's demonstrations, if it has any (of the replay buffer's dimensions).
+    fn load_demos(
+        dir: &Path,
+        file: &TrainerFile,
+        buffer: &ReplayBuffer,
+    ) -> Result<Option<ReplayBuffer>> {
+        if !file.has_demos {
+            return Ok(None);
+        }
+        let d = ReplayBuffer::load(dir.join(DEMOS_BIN))?;
+        if d.obs_dim() != buffer.obs_dim() || d.act_dim() != buffer.act_dim() {
+            return Err(Error::BadCheckpoint {
+                path: dir.into(),
+                reason: "demonstrations differ in dimensions from the replay buffer".into(),
+            });
+        }
+        Ok(Some(d))
     }
 
     /// Like [`OffPolicyTrainer::load_checkpoint`], but accepts a checkpoint without a buffer,
@@ -305,8 +363,68 @@ impl OffPolicyTrainer {
             config: file.config,
             buffer,
             state: file.state,
+            demos: None,
             batch: Batch::default(),
         })
+    }
+
+    /// Runs `episodes` episodes of `teacher` on `env` (episode `i` reset with
+    /// [`demo_episode_seed`]) and keeps their transitions as the demonstrations, which every
+    /// minibatch then draws from (see [`LoopConfig::demo_batch_share`]). `teacher` writes the
+    /// action for the environment's current state, in the environment's units, into its last
+    /// argument; the stored action is scaled to `[-1, 1]` as the agent's are. The training
+    /// counters and streams are untouched: demonstrations are not training steps.
+    pub fn collect_demonstrations<E: Environment>(
+        &mut self,
+        env: &mut E,
+        episodes: usize,
+        teacher: &mut dyn FnMut(&mut E, &[f32], &mut [f32]) -> Result<()>,
+    ) -> Result<DemoSummary> {
+        let act_space = env.action_space().clone();
+        let (obs_dim, act_dim) = (self.buffer.obs_dim(), self.buffer.act_dim());
+        if env.observation_space().dim() != obs_dim || act_space.dim() != act_dim {
+            return Err(Error::DimensionMismatch {
+                what: "environment spaces vs agent",
+                expected: obs_dim + act_dim,
+                got: env.observation_space().dim() + act_space.dim(),
+            });
+        }
+        let mut demos = ReplayBuffer::new(obs_dim, act_dim, usize::MAX)?;
+        let (mut a_env, mut a_scaled) = (vec![0.0f32; act_dim], vec![0.0f32; act_dim]);
+        let mut summary = DemoSummary {
+            episodes,
+            transitions: 0,
+            terminated: 0,
+            mean_return: 0.0,
+        };
+        for i in 0..episodes {
+            let mut obs = env
+                .reset(Some(demo_episode_seed(self.config.seed, i as u64)))
+                .map_err(Error::environment)?;
+            loop {
+                teacher(env, &obs, &mut a_env)?;
+                act_space.scale_into(&a_env, &mut a_scaled);
+                a_scaled.iter_mut().for_each(|x| *x = x.clamp(-1.0, 1.0));
+                act_space.unscale_into(&a_scaled, &mut a_env);
+                let step = env.step(&a_env).map_err(Error::environment)?;
+                demos.push(
+                    &obs,
+                    &a_scaled,
+                    step.reward as f32,
+                    &step.obs,
+                    step.terminated,
+                )?;
+                summary.mean_return += step.reward / episodes as f64;
+                if step.done() {
+                    summary.terminated += usize::from(step.terminated);
+                    break;
+                }
+                obs = step.obs;
+            }
+        }
+        summary.transitions = demos.len();
+        self.demos = Some(demos);
+        Ok(summary)
     }
 
     fn start_episode<E: Environment>(&mut self, env: &mut E) -> Result<Vec<f32>> {
@@ -417,11 +535,20 @@ impl OffPolicyTrainer {
                 && s.num_timesteps % self.config.train_freq == 0
             {
                 for _ in 0..self.config.gradient_steps {
-                    self.buffer.sample_into(
-                        self.config.batch_size,
-                        &mut self.state.rng_batch,
-                        &mut self.batch,
-                    )?;
+                    match &self.demos {
+                        Some(d) => self.buffer.sample_mixed_into(
+                            d,
+                            self.config.demo_batch_share,
+                            self.config.batch_size,
+                            &mut self.state.rng_batch,
+                            &mut self.batch,
+                        )?,
+                        None => self.buffer.sample_into(
+                            self.config.batch_size,
+                            &mut self.state.rng_batch,
+                            &mut self.batch,
+                        )?,
+                    }
                     let m = agent.update(&self.batch, &mut self.state.rng_update)?;
                     self.state.num_updates += 1;
                     if self.config.log_interval_updates > 0

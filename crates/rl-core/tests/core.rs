@@ -6,8 +6,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use veer_rl::nn::sorted_vars;
 use veer_rl::{
-    Activation, Adam, AdamConfig, BoxSpace, Environment, Mlp, Pendulum, ReplayBuffer, check_env,
-    paired_vars, soft_update,
+    Activation, Adam, AdamConfig, Batch, BoxSpace, Environment, Mlp, Pendulum, ReplayBuffer,
+    check_env, paired_vars, soft_update,
 };
 
 /// Reference values from Gymnasium's `Pendulum-v1` equations evaluated in Python (f64).
@@ -398,4 +398,45 @@ fn fused_linear_matches_candle_ops() {
     for (_, v) in sorted_vars(&vm).unwrap() {
         assert!(g3.get(&v).is_none());
     }
+}
+
+/// Mixed minibatches: a fixed share of demonstration rows first, or draws over both buffers as
+/// one, which without demonstrations is plain sampling to the bit.
+#[test]
+fn mixed_sampling_takes_the_share_and_marks_demo_rows() {
+    let mut main = ReplayBuffer::new(1, 1, 100).unwrap();
+    let mut demos = ReplayBuffer::new(1, 1, 100).unwrap();
+    for i in 0..50 {
+        main.push(&[i as f32], &[0.5], 1.0, &[0.0], false).unwrap();
+        demos
+            .push(&[-(i as f32) - 1.0], &[-0.5], -1.0, &[0.0], true)
+            .unwrap();
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let mut b = Batch::default();
+    main.sample_mixed_into(&demos, Some(0.25), 64, &mut rng, &mut b)
+        .unwrap();
+    assert_eq!((b.len, b.demo_rows), (64, 16));
+    assert!(b.obs[..16].iter().all(|&o| o < 0.0) && b.obs[16..].iter().all(|&o| o >= 0.0));
+    assert!(b.terminated[..16].iter().all(|&t| t == 1.0));
+    // As one buffer: about half the rows are demonstrations, all of them first.
+    main.sample_mixed_into(&demos, None, 400, &mut rng, &mut b)
+        .unwrap();
+    assert!((150..250).contains(&b.demo_rows), "{}", b.demo_rows);
+    assert!(b.obs[..b.demo_rows].iter().all(|&o| o < 0.0));
+    assert!(b.obs[b.demo_rows..].iter().all(|&o| o >= 0.0));
+    // No demonstrations: the same rows as plain sampling.
+    let empty = ReplayBuffer::new(1, 1, 10).unwrap();
+    let (mut r1, mut r2) = (ChaCha8Rng::seed_from_u64(3), ChaCha8Rng::seed_from_u64(3));
+    let mut plain = Batch::default();
+    main.sample_into(32, &mut r1, &mut plain).unwrap();
+    main.sample_mixed_into(&empty, None, 32, &mut r2, &mut b)
+        .unwrap();
+    assert_eq!((plain, b.demo_rows), (b.clone(), 0));
+    // Wrong dimensions are an error.
+    let wide = ReplayBuffer::new(2, 1, 10).unwrap();
+    assert!(
+        main.sample_mixed_into(&wide, None, 4, &mut r2, &mut b)
+            .is_err()
+    );
 }

@@ -15,9 +15,9 @@ use veer_rl::checkpoint::{
 };
 use veer_rl::nn::sorted_vars;
 use veer_rl::{
-    Activation, Adam, AdamConfig, Batch, BoxSpace, Callback, Environment, Error, LoopConfig, Mlp,
-    OffPolicyAgent, OffPolicyTrainer, Policy, Result, paired_vars, rng_stream, soft_update,
-    streams,
+    Activation, Adam, AdamConfig, Batch, BoxSpace, Callback, DemoConfig, Environment, Error,
+    LoopConfig, Mlp, OffPolicyAgent, OffPolicyTrainer, Policy, Result, paired_vars, rng_stream,
+    soft_update, streams,
 };
 
 /// DDPG's configuration. Defaults are Stable-Baselines3's `DDPG` defaults plus normal action
@@ -50,6 +50,9 @@ pub struct DdpgConfig {
     pub seed: u64,
     /// Update metrics are reported every this many gradient steps. Default 100.
     pub log_interval_updates: u64,
+    /// How demonstrations, if the run has any, enter minibatches and the actor's loss.
+    /// Default: drawn with the replay buffer as one, no behaviour cloning.
+    pub demo: DemoConfig,
 }
 
 impl Default for DdpgConfig {
@@ -67,6 +70,7 @@ impl Default for DdpgConfig {
             net_arch: vec![400, 300],
             seed: 0,
             log_interval_updates: 100,
+            demo: DemoConfig::default(),
         }
     }
 }
@@ -86,6 +90,7 @@ impl DdpgConfig {
 
     fn validate(&self) -> Result<()> {
         let bad = |field: &'static str, reason: String| Err(Error::InvalidConfig { field, reason });
+        self.demo.validate()?;
         if !(0.0..=1.0).contains(&self.gamma) {
             return bad("gamma", format!("{} is outside [0, 1]", self.gamma));
         }
@@ -276,20 +281,76 @@ impl DdpgNets {
         let qf_loss = (&q - &y)?.sqr()?.mean_all()?;
         let grads = qf_loss.backward()?;
         self.critic_opt.step(&grads)?;
+        let demo_rows = batch.demo_rows.min(b);
+        let bc = demo_rows > 0 && self.config.demo.bc_weight > 0.0;
         let a_pi = self.actor.forward(&obs)?.tanh()?;
-        let actor_loss = (self
+        let q_pi = self
             .critic
-            .forward_fixed_weights(&Tensor::cat(&[&obs, &a_pi], 1)?)?
-            .mean_all()?
-            * -1.0)?;
-        let grads = actor_loss.backward()?;
-        self.actor_opt.step(&grads)?;
-        soft_update(&self.target_pairs, self.config.tau)?;
-        Ok(vec![
+            .forward_fixed_weights(&Tensor::cat(&[&obs, &a_pi], 1)?)?;
+        let actor_loss = (q_pi.mean_all()? * -1.0)?;
+        let mut out = vec![
             (names::QF1_VALUES, q.mean_all()?.to_scalar::<f32>()? as f64),
             (names::QF1_LOSS, qf_loss.to_scalar::<f32>()? as f64),
-            (names::ACTOR_LOSS, actor_loss.to_scalar::<f32>()? as f64),
-        ])
+        ];
+        let mut total_loss = actor_loss.clone();
+        if bc {
+            // Behaviour cloning of the demonstration rows (DemoConfig::add_bc_grad's rows and
+            // scale), through autograd.
+            let q_demo: Vec<f32> = q.narrow(0, 0, demo_rows)?.flatten_all()?.to_vec1()?;
+            let q_pi: Vec<f32> = q_pi.detach().flatten_all()?.to_vec1()?;
+            let q_scale = q_pi.iter().map(|v| v.abs() as f64).sum::<f64>() / b as f64;
+            let a_demo = &batch.actions[..demo_rows * self.act_dim];
+            let det = a_pi.narrow(0, 0, demo_rows)?;
+            let det_v: Vec<f32> = det.detach().flatten_all()?.to_vec1()?;
+            let mut unused = vec![0.0f32; det_v.len()];
+            let (l, share) = self.config.demo.add_bc_grad(
+                &det_v,
+                a_demo,
+                &q_demo,
+                &q_pi,
+                q_scale,
+                self.act_dim,
+                demo_rows,
+                &mut unused,
+            );
+            let keep: Vec<f32> = (0..demo_rows)
+                .map(|i| {
+                    let cloned = !self.config.demo.q_filter || q_demo[i] > q_pi[i];
+                    if cloned { 1.0 } else { 0.0 }
+                })
+                .collect();
+            let keep = Tensor::from_slice(&keep, (demo_rows, 1), dev)?;
+            let target = Tensor::from_slice(a_demo, (demo_rows, self.act_dim), dev)?;
+            let sq = (det - target)?.sqr()?.sum_keepdim(1)?;
+            let bc_loss = ((sq * keep)?.sum_all()? / demo_rows as f64)?;
+            total_loss = (total_loss + (bc_loss * (self.config.demo.bc_weight * q_scale))?)?;
+            out.push((names::BC_LOSS, l));
+            out.push((names::BC_CLONED, share));
+        }
+        let grads = total_loss.backward()?;
+        self.actor_opt.step(&grads)?;
+        soft_update(&self.target_pairs, self.config.tau)?;
+        out.push((names::ACTOR_LOSS, actor_loss.to_scalar::<f32>()? as f64));
+        Ok(out)
+    }
+
+    /// The critic's `Q` for one observation and an action scaled to `[-1, 1]`.
+    pub fn q_value(&self, obs: &[f32], action_scaled: &[f32]) -> Result<f64> {
+        if obs.len() != self.obs_dim || action_scaled.len() != self.act_dim {
+            return Err(Error::DimensionMismatch {
+                what: "observation and action",
+                expected: self.obs_dim + self.act_dim,
+                got: obs.len() + action_scaled.len(),
+            });
+        }
+        let mut x = obs.to_vec();
+        x.extend_from_slice(action_scaled);
+        let x = Tensor::from_slice(&x, (1, x.len()), &self.device)?;
+        Ok(self
+            .critic
+            .forward_no_grad(&x)?
+            .flatten_all()?
+            .to_vec1::<f32>()?[0] as f64)
     }
 
     fn act_scaled(&self, obs: &[f32]) -> Result<Vec<f32>> {
@@ -414,6 +475,7 @@ impl Ddpg {
             gradient_steps: config.gradient_steps,
             buffer_size: config.buffer_size,
             log_interval_updates: config.log_interval_updates,
+            demo_batch_share: config.demo.batch_share,
         };
         let predict_rng = RefCell::new(ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed));
         let nets = DdpgNets::new(config, obs_space, action_space, device)?;

@@ -373,7 +373,11 @@ impl SacNets {
         // the actor loss (as Stable-Baselines3).
         let (a_pi, logp_pi) = self.sample_action(&obs, eps_pi, true)?;
         let alpha = self.alpha()?;
-        let mut out = Vec::with_capacity(9);
+        let mut out = Vec::with_capacity(12);
+        out.push((
+            names::ENTROPY,
+            -(logp_pi.mean_all()?.to_scalar::<f32>()? as f64),
+        ));
         if let Some(opt) = &mut self.alpha_opt {
             let lp = (logp_pi.detach() + self.target_entropy)?;
             let loss = (self.log_alpha.as_tensor().broadcast_mul(&lp)?.mean_all()? * -1.0)?;
@@ -402,6 +406,16 @@ impl SacNets {
             }
         }
         let qf_loss = ((&l1 + &l2)? * 0.5)?;
+        let demo_rows = batch.demo_rows.min(b);
+        let bc = demo_rows > 0 && self.config.demo.bc_weight > 0.0;
+        let q_demo: Vec<f32> = if bc {
+            q1.minimum(&q2)?
+                .narrow(0, 0, demo_rows)?
+                .flatten_all()?
+                .to_vec1()?
+        } else {
+            Vec::new()
+        };
         self.critic_opt.step(&grads)?;
         out.push((names::QF1_VALUES, q1.mean_all()?.to_scalar::<f32>()? as f64));
         out.push((names::QF2_VALUES, q2.mean_all()?.to_scalar::<f32>()? as f64));
@@ -417,8 +431,43 @@ impl SacNets {
             || self.qf2.forward_fixed_weights(&x_pi),
         );
         let (p1, p2) = (p1?, p2?);
-        let actor_loss = ((logp_pi * alpha)? - p1.minimum(&p2)?)?.mean_all()?;
-        let grads = actor_loss.backward()?;
+        let q_pi = p1.minimum(&p2)?;
+        let actor_loss = ((logp_pi * alpha)? - &q_pi)?.mean_all()?;
+        let mut total_loss = actor_loss.clone();
+        if bc {
+            // Behaviour cloning of the demonstration rows' actions by tanh(mean), the rows
+            // chosen on the host (see DemoConfig::add_bc_grad).
+            let q_pi: Vec<f32> = q_pi.detach().flatten_all()?.to_vec1()?;
+            let q_scale = q_pi.iter().map(|q| q.abs() as f64).sum::<f64>() / b as f64;
+            let a_demo = &batch.actions[..demo_rows * self.act_dim];
+            let (mean, _) = self.actor_heads(&obs.narrow(0, 0, demo_rows)?, true)?;
+            let det: Vec<f32> = mean.tanh()?.detach().flatten_all()?.to_vec1()?;
+            let mut unused = vec![0.0f32; det.len()];
+            let (l, share) = self.config.demo.add_bc_grad(
+                &det,
+                a_demo,
+                &q_demo,
+                &q_pi,
+                q_scale,
+                self.act_dim,
+                demo_rows,
+                &mut unused,
+            );
+            let keep: Vec<f32> = (0..demo_rows)
+                .map(|i| {
+                    let cloned = !self.config.demo.q_filter || q_demo[i] > q_pi[i];
+                    if cloned { 1.0 } else { 0.0 }
+                })
+                .collect();
+            let keep = Tensor::from_slice(&keep, (demo_rows, 1), dev)?;
+            let target = Tensor::from_slice(a_demo, (demo_rows, self.act_dim), dev)?;
+            let sq = (mean.tanh()? - target)?.sqr()?.sum_keepdim(1)?;
+            let bc_loss = ((sq * keep)?.sum_all()? / demo_rows as f64)?;
+            total_loss = (total_loss + (bc_loss * (self.config.demo.bc_weight * q_scale))?)?;
+            out.push((names::BC_LOSS, l));
+            out.push((names::BC_CLONED, share));
+        }
+        let grads = total_loss.backward()?;
         self.actor_opt.step(&grads)?;
         out.push((names::ACTOR_LOSS, actor_loss.to_scalar::<f32>()? as f64));
 
@@ -427,6 +476,35 @@ impl SacNets {
             soft_update(&self.target_pairs, self.config.tau)?;
         }
         Ok(out)
+    }
+
+    /// `min(Q1, Q2)` of the critics for one observation and an action scaled to `[-1, 1]`.
+    pub fn q_value(&self, obs: &[f32], action_scaled: &[f32]) -> Result<f64> {
+        let (o, a) = self.single_row(obs, action_scaled)?;
+        let (q1, q2) = self.q_pair(&o, &a, false, false)?;
+        Ok(q1.minimum(&q2)?.flatten_all()?.to_vec1::<f32>()?[0] as f64)
+    }
+
+    /// The actor's clamped log standard deviations (pre-squash, per action dimension) for one
+    /// observation: the policy's spread where it acts.
+    pub fn log_std(&self, obs: &[f32]) -> Result<Vec<f32>> {
+        let (o, _) = self.single_row(obs, &vec![0.0; self.act_dim])?;
+        let (_, log_std) = self.actor_heads(&o, false)?;
+        Ok(log_std.flatten_all()?.to_vec1()?)
+    }
+
+    fn single_row(&self, obs: &[f32], action: &[f32]) -> Result<(Tensor, Tensor)> {
+        if obs.len() != self.obs_dim || action.len() != self.act_dim {
+            return Err(Error::DimensionMismatch {
+                what: "observation and action",
+                expected: self.obs_dim + self.act_dim,
+                got: obs.len() + action.len(),
+            });
+        }
+        Ok((
+            Tensor::from_slice(obs, (1, self.obs_dim), &self.device)?,
+            Tensor::from_slice(action, (1, self.act_dim), &self.device)?,
+        ))
     }
 
     /// The action for one observation, scaled to `[-1, 1]`.
@@ -557,6 +635,7 @@ impl Sac {
             gradient_steps: config.gradient_steps,
             buffer_size: config.buffer_size,
             log_interval_updates: config.log_interval_updates,
+            demo_batch_share: config.demo.batch_share,
         };
         let predict_rng = RefCell::new(ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed));
         let nets = SacNets::new(config, obs_space, action_space, device)?;

@@ -1,6 +1,7 @@
 //! SAC hyper-parameters.
 
 use serde::{Deserialize, Serialize};
+use veer_rl::DemoConfig;
 
 /// The entropy coefficient (temperature) alpha.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -53,6 +54,9 @@ pub struct SacConfig {
     pub seed: u64,
     /// Update metrics are reported every this many gradient steps. Default 100.
     pub log_interval_updates: u64,
+    /// How demonstrations, if the run has any, enter minibatches and the actor's loss.
+    /// Default: drawn with the replay buffer as one, no behaviour cloning.
+    pub demo: DemoConfig,
 }
 
 impl Default for SacConfig {
@@ -74,6 +78,7 @@ impl Default for SacConfig {
             log_std_max: 2.0,
             seed: 0,
             log_interval_updates: 100,
+            demo: DemoConfig::default(),
         }
     }
 }
@@ -122,6 +127,7 @@ impl SacConfig {
                 format!("{:?} needs at least one positive width", self.net_arch),
             );
         }
+        self.demo.validate()?;
         match self.ent_coef {
             EntCoef::Fixed(a) if !(a >= 0.0 && a.is_finite()) => {
                 bad("ent_coef", format!("{a} must be non-negative"))

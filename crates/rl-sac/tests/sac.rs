@@ -344,6 +344,7 @@ fn bad_inputs_are_errors() {
         next_obs: vec![0.3; 4 * 3],
         terminated: vec![0.0; 4],
         len: 4,
+        demo_rows: 0,
     };
     let noise = |n: usize| Tensor::from_vec(vec![0.5f32; n], n, &Device::Cpu).unwrap();
     assert!(
@@ -379,4 +380,87 @@ fn paper_preset() {
     let s = serde_json::to_string(&p).unwrap();
     assert_eq!(serde_json::from_str::<SacConfig>(&s).unwrap(), p);
     assert!(serde_json::from_str::<SacConfig>(r#"{"unknown": 1}"#).is_err());
+}
+
+/// ToyReach's teacher: `v = -x`, inside the action bounds, so a clone can match it.
+fn toy_teacher(_env: &mut ToyReach, obs: &[f32], action: &mut [f32]) -> veer_rl::Result<()> {
+    action[0] = -obs[0];
+    Ok(())
+}
+
+fn demo_sac(cfg: SacConfig, env: &mut ToyReach, episodes: usize) -> Sac {
+    let mut sac = Sac::new(
+        cfg,
+        env.observation_space(),
+        env.action_space(),
+        &Device::Cpu,
+    )
+    .unwrap();
+    let summary = sac
+        .trainer
+        .collect_demonstrations(env, episodes, &mut toy_teacher)
+        .unwrap();
+    assert_eq!(summary.transitions, 30 * episodes);
+    sac
+}
+
+/// Demonstrations are kept apart, saved with a checkpoint and resumed bit-identically, and they
+/// are not training steps.
+#[test]
+fn demonstrations_survive_checkpoint_and_resume_bit_identically() {
+    let steps = 300;
+    let mut cfg = small(4);
+    cfg.learning_starts = 0;
+    cfg.demo = veer_rl::DemoConfig {
+        batch_share: Some(0.5),
+        bc_weight: 0.4,
+        q_filter: true,
+    };
+    let mut env = ToyReach::default();
+    let mut full = demo_sac(cfg.clone(), &mut env, 4);
+    assert_eq!(full.trainer.state.num_timesteps, 0);
+    full.learn(&mut env, steps, &mut []).unwrap();
+    assert_eq!(full.trainer.demos.as_ref().unwrap().len(), 120);
+
+    let dir = tmpdir("demo-resume");
+    let mut env = ToyReach::default();
+    let mut first = demo_sac(cfg, &mut env, 4);
+    first.learn(&mut env, 137, &mut []).unwrap();
+    first.save_checkpoint(&dir, true).unwrap();
+    drop(first);
+    let mut resumed = Sac::load(&dir, &Device::Cpu).unwrap();
+    assert_eq!(resumed.trainer.demos, full.trainer.demos);
+    let mut env = ToyReach::default();
+    resumed.learn(&mut env, steps, &mut []).unwrap();
+    assert_eq!(weights(&full), weights(&resumed));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Behaviour cloning on the demonstrations makes the deterministic policy the teacher's, far
+/// closer than the same training without the cloning term.
+#[test]
+fn behaviour_cloning_imitates_the_teacher() {
+    let error_after = |bc_weight: f64| {
+        let mut cfg = small(2);
+        cfg.learning_starts = 0;
+        cfg.learning_rate = 1e-3;
+        cfg.demo = veer_rl::DemoConfig {
+            batch_share: Some(1.0),
+            bc_weight,
+            q_filter: false,
+        };
+        let mut env = ToyReach::default();
+        let mut sac = demo_sac(cfg, &mut env, 10);
+        sac.learn(&mut env, 600, &mut []).unwrap();
+        let xs: Vec<f32> = (-8..=8).map(|i| i as f32 / 10.0).collect();
+        xs.iter()
+            .map(|&x| (sac.act(&[x], true).unwrap()[0] + x).abs())
+            .sum::<f32>()
+            / xs.len() as f32
+    };
+    let (with, without) = (error_after(5.0), error_after(0.0));
+    assert!(
+        with < 0.15 && with < 0.4 * without,
+        "mean |a - teacher|: {with} with cloning, {without} without"
+    );
 }

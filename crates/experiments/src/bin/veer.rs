@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use veer_experiments::{
-    Algo, CompareOptions, PAPER_SCENARIOS, RunConfig, RunSummary, TrainOptions, compare,
+    Algo, CompareOptions, PAPER_SCENARIOS, RunConfig, RunSummary, Scenario, TrainOptions, compare,
     evaluate_run, parse_guidance, write_report,
 };
 
@@ -49,6 +49,11 @@ enum Command {
         /// Threads for the networks (0: all cores; default 1).
         #[arg(long)]
         threads: Option<usize>,
+        /// A named configuration of the paper's architecture, applied over --config: fixedref,
+        /// potential, waypoint, tuned, extended, demo, demo_bc, demo_bc_fixedref,
+        /// demo_bc_fixedref_potential, demo_bcq_fixedref.
+        #[arg(long)]
+        variant: Option<String>,
     },
     /// Evaluate a run's model and print JSON (success, collision and time-out rates, mean return, mean path length).
     Eval {
@@ -82,7 +87,8 @@ enum Command {
         /// Continue unfinished runs in --out; finished ones are kept.
         #[arg(long)]
         resume: bool,
-        /// Scenarios, comma-separated (default sac_rrt,sac,ddpg_rrt,ddpg), e.g. sac_residual.
+        /// Scenarios, comma-separated (default sac_rrt,sac,ddpg_rrt,ddpg), e.g. sac_residual or
+        /// sac_rrt_demo_bc_fixedref (a named variant after the guidance).
         #[arg(long, value_delimiter = ',')]
         scenarios: Vec<String>,
         /// Extra guidance modes, run with both SAC and DDPG, comma-separated.
@@ -92,24 +98,31 @@ enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+    /// Why a policy arrives or hovers, as JSON: with --run, the run's critic at the start state
+    /// against its policy's discounted returns and behaviour; always, what scripted policies
+    /// (the RRT follower, hovering at 0.10-0.20 m, straight, still) earn under the reward.
+    Diagnose {
+        /// A run folder (its scene and reward are used).
+        #[arg(long)]
+        run: Option<PathBuf>,
+        /// Without --run: a TOML run configuration for the scene and reward.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Without --run: a named variant applied over the configuration.
+        #[arg(long)]
+        variant: Option<String>,
+        /// Episodes (default 50).
+        #[arg(long, default_value_t = 50)]
+        episodes: usize,
+        /// First episode seed (default: the run's evaluation seed).
+        #[arg(long)]
+        seed: Option<u64>,
+    },
     /// Write plots and report.md from a run folder or a folder of runs (finished or interrupted).
     Report {
         /// The run folder, or a folder holding run folders.
         dir: PathBuf,
     },
-}
-
-fn parse_scenario(s: &str) -> Result<(Algo, veer_env::GuidanceMode)> {
-    let (algo, rest) = match s.split_once('_') {
-        Some((a, r)) => (a, r),
-        None => (s, "none"),
-    };
-    let algo = match algo {
-        "sac" => Algo::Sac,
-        "ddpg" => Algo::Ddpg,
-        _ => bail!("unknown scenario {s:?}: use sac_rrt, sac, ddpg_rrt, ddpg, sac_residual, ..."),
-    };
-    Ok((algo, parse_guidance(rest)?))
 }
 
 fn base_config(path: Option<&Path>) -> Result<RunConfig> {
@@ -169,8 +182,12 @@ fn main() -> Result<()> {
             out,
             resume,
             threads,
+            variant,
         } => {
             let mut c = base_config(config.as_deref())?;
+            if let Some(v) = variant {
+                veer_experiments::apply_variant(&mut c, &v)?;
+            }
             if let Some(a) = algo {
                 c.algo = a;
             }
@@ -225,18 +242,22 @@ fn main() -> Result<()> {
                 base.total_steps = n;
             }
             let mut list = if scenarios.is_empty() {
-                PAPER_SCENARIOS.to_vec()
+                PAPER_SCENARIOS
+                    .iter()
+                    .map(|&(a, g)| Scenario::new(a, g))
+                    .collect()
             } else {
                 scenarios
                     .iter()
-                    .map(|s| parse_scenario(s))
-                    .collect::<Result<Vec<_>>>()?
+                    .map(|s| Scenario::parse(s))
+                    .collect::<veer_experiments::Result<Vec<_>>>()?
             };
             for g in &extra_guidance {
                 let g = parse_guidance(g)?;
                 for a in [Algo::Sac, Algo::Ddpg] {
-                    if !list.contains(&(a, g)) {
-                        list.push((a, g));
+                    let s = Scenario::new(a, g);
+                    if !list.contains(&s) {
+                        list.push(s);
                     }
                 }
             }
@@ -277,6 +298,41 @@ fn main() -> Result<()> {
                 );
             }
             println!("report {}", report.report.display());
+        }
+        Command::Diagnose {
+            run,
+            config,
+            variant,
+            episodes,
+            seed,
+        } => {
+            if episodes == 0 {
+                bail!("--episodes must be at least 1");
+            }
+            let json = match run {
+                Some(run) => serde_json::to_string_pretty(
+                    &veer_experiments::diagnose::diagnose_run(&run, episodes, seed)
+                        .with_context(|| format!("diagnosing {}", run.display()))?,
+                )?,
+                None => {
+                    let mut c = base_config(config.as_deref())?;
+                    if let Some(v) = variant {
+                        veer_experiments::apply_variant(&mut c, &v)?;
+                    }
+                    let c = c.resolved()?;
+                    let gamma = match c.algo {
+                        Algo::Sac => c.sac.gamma,
+                        Algo::Ddpg => c.ddpg.gamma,
+                    };
+                    serde_json::to_string_pretty(&veer_experiments::diagnose::scripted_values(
+                        &c.env,
+                        episodes,
+                        seed.unwrap_or(c.eval_seed),
+                        gamma,
+                    )?)?
+                }
+            };
+            println!("{json}");
         }
         Command::Report { dir } => {
             let r =

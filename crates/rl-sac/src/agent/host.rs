@@ -167,6 +167,7 @@ impl SacNets {
             forward(&actor, &batch.next_obs, b, &mut ws.actor_next);
         })?;
         let pi = squash(ws.actor.output(), eps_pi, a, lo, hi);
+        out.push((names::ENTROPY, -mean(&pi.logp)));
         let next = squash(ws.actor_next.output(), eps_next, a, lo, hi);
 
         let alpha = self.alpha()?;
@@ -222,6 +223,16 @@ impl SacNets {
                 || critic_half(&c2, &mut ws.q2, &mut ws.dy2, &mut ws.scratch2, &mut ws.g_q2),
             )
         })?;
+        // The critics' values of the teacher's actions on the demonstration rows (before their
+        // step, as the policy's below are after it), for the Q-filter.
+        let demo_rows = batch.demo_rows.min(b);
+        let bc = demo_rows > 0 && self.config.demo.bc_weight > 0.0;
+        let q_demo: Vec<f32> = if bc {
+            let (q1, q2) = (ws.q1.output(), ws.q2.output());
+            (0..demo_rows).map(|i| q1[i].min(q2[i])).collect()
+        } else {
+            Vec::new()
+        };
         let mut pairs = grad_pairs(&self.qf1, &ws.g_q1);
         pairs.extend(grad_pairs(&self.qf2, &ws.g_q2));
         self.critic_opt.step_host(&pairs)?;
@@ -236,11 +247,13 @@ impl SacNets {
         // minimum (both, halved, on a tie).
         concat_rows(&batch.obs, o, &pi.a, a, &mut ws.x);
         let mut d_a = vec![0.0f32; b * a];
+        let mut q_pi = Vec::with_capacity(b);
         let actor_loss = with_host_data(&vars(&[&self.qf1, &self.qf2]), |d| {
             let (c1, c2) = twin(&self.qf1, &self.qf2, d);
             let (q1, q2, x) = (&mut ws.q1, &mut ws.q2, &ws.x);
             veer_rl::join(|| forward(&c1, x, b, q1), || forward(&c2, x, b, q2));
             let (p1, p2) = (ws.q1.output(), ws.q2.output());
+            q_pi.extend((0..b).map(|i| p1[i].min(p2[i])));
             let d_min = -1.0 / b as f32;
             let (mut rows1, mut rows2) = (Vec::new(), Vec::new());
             ws.dy1.clear();
@@ -278,6 +291,33 @@ impl SacNets {
             loss / b as f64
         })?;
 
+        // Behaviour cloning on the demonstration rows: its gradient in the deterministic action
+        // tanh(mean), then through the tanh into the mean.
+        let mut d_det = Vec::new();
+        if bc {
+            let out_rows = ws.actor.output();
+            let det: Vec<f32> = (0..demo_rows)
+                .flat_map(|i| out_rows[i * 2 * a..][..a].iter().map(|m| m.tanh()))
+                .collect();
+            let q_scale = q_pi.iter().map(|q| q.abs() as f64).sum::<f64>() / b as f64;
+            d_det = vec![0.0f32; demo_rows * a];
+            let (l, share) = self.config.demo.add_bc_grad(
+                &det,
+                &batch.actions[..demo_rows * a],
+                &q_demo,
+                &q_pi,
+                q_scale,
+                a,
+                demo_rows,
+                &mut d_det,
+            );
+            for (d, t) in d_det.iter_mut().zip(&det) {
+                *d *= 1.0 - t * t;
+            }
+            out.push((names::BC_LOSS, l));
+            out.push((names::BC_CLONED, share));
+        }
+
         // Through the sample: a = tanh(u), u = mean + exp(log_std) eps, and log π, whose
         // derivative in u is 2 tanh(u) and in log_std is -1 (plus the path through u).
         let d_logp = alpha / b as f32;
@@ -296,6 +336,12 @@ impl SacNets {
             for j in 0..a {
                 let du = ws.dy1[start + j];
                 ws.dy1.push((du * ps[j] * e[j] - d_logp) * pc[j]);
+            }
+            // Behaviour cloning reaches the mean only (tanh(mean), not the sample).
+            if let Some(g) = d_det.get(i * a..(i + 1) * a) {
+                for (d, &g) in ws.dy1[start..start + a].iter_mut().zip(g) {
+                    *d += g;
+                }
             }
         }
         with_host_data(&vars(&[&self.actor]), |d| {
@@ -469,6 +515,95 @@ mod tests {
         }
     }
 
+    /// With demonstration rows and behaviour cloning (Q-filter on), the actor's hand-written
+    /// gradient against autograd of `mean(alpha log π - min Q) + w |Q| mean_demo(keep ||tanh(mean)
+    /// - a_demo||²)`, the filter's rows chosen from the critics before (teacher) and after
+    /// (policy) their step, as the update does.
+    #[test]
+    fn behaviour_cloning_gradient_matches_autograd() {
+        let demo_rows = 24;
+        let config = SacConfig {
+            net_arch: vec![24, 16],
+            batch_size: B,
+            ent_coef: EntCoef::Fixed(0.2),
+            seed: 5,
+            demo: veer_rl::DemoConfig {
+                batch_share: Some(0.375),
+                bc_weight: 0.4,
+                q_filter: true,
+            },
+            ..SacConfig::default()
+        };
+        let (mut batch, e_pi, e_next) = batch(9);
+        batch.demo_rows = demo_rows;
+        let mut host = nets(&config);
+        let reference = nets(&config);
+        let obs = tensor(&batch.obs, B);
+        let x = Tensor::cat(&[&obs, &tensor(&batch.actions, B)], 1).unwrap();
+        let q_demo = reference
+            .qf1
+            .forward_reference(&x)
+            .unwrap()
+            .minimum(&reference.qf2.forward_reference(&x).unwrap())
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        let metrics = host.update_host(&batch, &e_pi, &e_next).unwrap();
+        for (h, r) in host
+            .qf1
+            .vars()
+            .chain(host.qf2.vars())
+            .zip(reference.qf1.vars().chain(reference.qf2.vars()))
+        {
+            r.set(&h.as_tensor().copy().unwrap()).unwrap();
+        }
+        let (a_pi, logp) = reference
+            .sample_action(&obs, &tensor(&e_pi, B), true)
+            .unwrap();
+        let x_pi = Tensor::cat(&[&obs, &a_pi], 1).unwrap();
+        let p1 = reference.qf1.forward_reference(&x_pi).unwrap();
+        let p2 = reference.qf2.forward_reference(&x_pi).unwrap();
+        let q_pi = p1.minimum(&p2).unwrap();
+        let q_pi_v = q_pi.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let q_scale = q_pi_v.iter().map(|q| q.abs() as f64).sum::<f64>() / B as f64;
+        let keep: Vec<f32> = (0..demo_rows)
+            .map(|i| if q_demo[i] > q_pi_v[i] { 1.0 } else { 0.0 })
+            .collect();
+        let kept = keep.iter().sum::<f32>() as usize;
+        assert!(
+            kept > 0 && kept < demo_rows,
+            "the filter should keep some rows, not all: {kept}"
+        );
+        let out = reference.actor.forward_reference(&obs).unwrap();
+        let mean = out
+            .narrow(0, 0, demo_rows)
+            .unwrap()
+            .narrow(1, 0, ACT)
+            .unwrap();
+        let a_demo = tensor(&batch.actions[..demo_rows * ACT], demo_rows);
+        let sq = (mean.tanh().unwrap() - a_demo)
+            .unwrap()
+            .sqr()
+            .unwrap()
+            .sum_keepdim(1)
+            .unwrap();
+        let bc = ((sq * tensor(&keep, demo_rows)).unwrap().sum_all().unwrap() / demo_rows as f64)
+            .unwrap();
+        let loss = (((logp * 0.2).unwrap() - q_pi).unwrap().mean_all().unwrap()
+            + (bc * (0.4 * q_scale)).unwrap())
+        .unwrap();
+        let grads = loss.backward().unwrap();
+        assert_grads("actor", &reference.actor, &host.work.g_actor, &grads);
+        let share = metrics
+            .iter()
+            .find(|(n, _)| *n == names::BC_CLONED)
+            .unwrap()
+            .1;
+        assert!((share - kept as f64 / demo_rows as f64).abs() < 1e-12);
+    }
+
     /// A whole update by hand and through autograd report the same metrics.
     #[test]
     fn metrics_match_autograd() {
@@ -477,9 +612,15 @@ mod tests {
             batch_size: B,
             ent_coef: EntCoef::Auto { initial: 0.5 },
             seed: 11,
+            demo: veer_rl::DemoConfig {
+                batch_share: Some(0.25),
+                bc_weight: 0.4,
+                q_filter: true,
+            },
             ..SacConfig::default()
         };
-        let (batch, e_pi, e_next) = batch(5);
+        let (mut batch, e_pi, e_next) = batch(5);
+        batch.demo_rows = 16;
         let mut host = nets(&config);
         let mut reference = nets(&config);
         let got = host.update_host(&batch, &e_pi, &e_next).unwrap();
