@@ -74,14 +74,16 @@ impl Totals {
     }
 }
 
-/// Runs one episode from `seed`, choosing each action with `act` (environment units), and adds
-/// it to `t`. `on_start` sees the first observation.
+/// Writes the action (environment units) for the environment's state and observation.
+type Actor<'a> = dyn FnMut(&mut ArmEnv, &[f32], &mut [f32]) -> Result<()> + 'a;
+
+/// Runs one episode from `seed`, choosing each action with `act`, and adds it to `t`.
 fn episode(
     env: &mut ArmEnv,
     seed: u64,
     gamma: f64,
     t: &mut Totals,
-    act: &mut dyn FnMut(&mut ArmEnv, &[f32], &mut [f32]) -> Result<()>,
+    act: &mut Actor<'_>,
 ) -> Result<()> {
     let mut obs = env.reset(Some(seed))?;
     let mut action = vec![0.0f32; env.action_space().dim()];

@@ -55,7 +55,7 @@ pub use pool::join;
 pub use space::BoxSpace;
 pub use toy::{ToyReach, ToyReachError};
 pub use trainer::{
-    DemoSummary, LoopConfig, OffPolicyAgent, OffPolicyTrainer, TrainState, TrainerView,
+    DemoSummary, LoopConfig, OffPolicyAgent, OffPolicyTrainer, Teacher, TrainState, TrainerView,
     demo_episode_seed, rng_stream, streams,
 };
 

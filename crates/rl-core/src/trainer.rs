@@ -154,6 +154,10 @@ struct TrainerFile {
     has_demos: bool,
 }
 
+/// A demonstrator: writes the action for the environment's state (its observation given) into
+/// the last argument, in the environment's units.
+pub type Teacher<'a, E> = dyn FnMut(&mut E, &[f32], &mut [f32]) -> Result<()> + 'a;
+
 /// The file of the demonstrations in a checkpoint.
 const DEMOS_BIN: &str = "demos.bin";
 
@@ -378,7 +382,7 @@ impl OffPolicyTrainer {
         &mut self,
         env: &mut E,
         episodes: usize,
-        teacher: &mut dyn FnMut(&mut E, &[f32], &mut [f32]) -> Result<()>,
+        teacher: &mut Teacher<'_, E>,
     ) -> Result<DemoSummary> {
         let act_space = env.action_space().clone();
         let (obs_dim, act_dim) = (self.buffer.obs_dim(), self.buffer.act_dim());

@@ -516,9 +516,10 @@ mod tests {
     }
 
     /// With demonstration rows and behaviour cloning (Q-filter on), the actor's hand-written
-    /// gradient against autograd of `mean(alpha log π - min Q) + w |Q| mean_demo(keep ||tanh(mean)
-    /// - a_demo||²)`, the filter's rows chosen from the critics before (teacher) and after
-    /// (policy) their step, as the update does.
+    /// gradient against autograd of
+    /// `mean(alpha log π - min Q) + w |Q| mean_demo(keep ||tanh(mean) - a_demo||²)`, the
+    /// filter's rows chosen from the critics before (teacher) and after (policy) their step, as
+    /// the update does.
     #[test]
     fn behaviour_cloning_gradient_matches_autograd() {
         let demo_rows = 24;
