@@ -8,10 +8,9 @@ use serde::{Deserialize, Serialize};
 use veer_env::{ArmEnv, ArmEnvConfig, Outcome, ScriptedPolicy};
 use veer_rl::Environment;
 
-use crate::agent::Agent;
-use crate::config::{Algo, RunConfig};
-use crate::train::{CONFIG_TOML, MODEL, latest_checkpoint};
-use crate::{Error, Result};
+use crate::Result;
+use crate::config::Algo;
+use crate::train::load_run;
 
 /// The distance from the target within which a step counts as near it, m.
 pub const NEAR_TARGET_M: f64 = 0.2;
@@ -177,17 +176,7 @@ pub struct RunDiagnosis {
 /// Diagnoses a run folder's model (final, or latest checkpoint) over `episodes` episodes from
 /// `seed` (default: the run's evaluation seed).
 pub fn diagnose_run(run_dir: &Path, episodes: usize, seed: Option<u64>) -> Result<RunDiagnosis> {
-    let config = RunConfig::from_file(run_dir.join(CONFIG_TOML))?.resolved()?;
-    let model = if run_dir.join(MODEL).join("trainer.json").is_file() {
-        run_dir.join(MODEL)
-    } else {
-        latest_checkpoint(run_dir).ok_or_else(|| Error::Malformed {
-            path: run_dir.to_path_buf(),
-            reason: "no model and no checkpoint in this run folder".into(),
-        })?
-    };
-    veer_rl::set_num_threads(config.threads);
-    let agent = Agent::load(config.algo, &model)?;
+    let (config, agent) = load_run(run_dir)?;
     let seed = seed.unwrap_or(config.eval_seed);
     let gamma = match config.algo {
         Algo::Sac => config.sac.gamma,

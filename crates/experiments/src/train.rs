@@ -266,9 +266,9 @@ pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
     Ok(summary)
 }
 
-/// Evaluates a run folder's model (the final one, or the latest checkpoint of an unfinished
-/// run) over `episodes` episodes from `seed` (default: the run's evaluation seed).
-pub fn evaluate_run(run_dir: &Path, episodes: usize, seed: Option<u64>) -> Result<EvalStats> {
+/// A run folder's configuration and model: the final one, or the latest checkpoint of an
+/// unfinished run.
+pub(crate) fn load_run(run_dir: &Path) -> Result<(RunConfig, Agent)> {
     let config = RunConfig::from_file(run_dir.join(CONFIG_TOML))?.resolved()?;
     let model = if run_dir.join(MODEL).join("trainer.json").is_file() {
         run_dir.join(MODEL)
@@ -280,6 +280,13 @@ pub fn evaluate_run(run_dir: &Path, episodes: usize, seed: Option<u64>) -> Resul
     };
     veer_rl::set_num_threads(config.threads);
     let agent = Agent::load(config.algo, &model)?;
+    Ok((config, agent))
+}
+
+/// Evaluates a run folder's model (the final one, or the latest checkpoint of an unfinished
+/// run) over `episodes` episodes from `seed` (default: the run's evaluation seed).
+pub fn evaluate_run(run_dir: &Path, episodes: usize, seed: Option<u64>) -> Result<EvalStats> {
+    let (config, agent) = load_run(run_dir)?;
     let mut env = ArmEnv::new(config.env.clone())?;
     let step = agent.state().num_timesteps;
     Ok(evaluate(

@@ -2,6 +2,7 @@
 //! transitions kept apart from the replay buffer, a share of every minibatch drawn from them,
 //! and a behaviour-cloning loss on those rows, filtered by the critic.
 
+use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
 
 use crate::{Error, Result};
@@ -79,7 +80,7 @@ impl DemoConfig {
         let w = (self.bc_weight * q_scale) as f32 / demo_rows as f32;
         let (mut loss, mut cloned) = (0.0f64, 0usize);
         for i in 0..demo_rows {
-            if self.q_filter && q_demo[i] <= q_pi[i] {
+            if !self.clones(q_demo[i], q_pi[i]) {
                 continue;
             }
             cloned += 1;
@@ -97,6 +98,40 @@ impl DemoConfig {
             }
         }
         (loss / demo_rows as f64, cloned as f64 / demo_rows as f64)
+    }
+
+    /// Whether a demonstration row is cloned: always without the Q-filter, else when the
+    /// critic values the teacher's action above the policy's.
+    fn clones(&self, q_demo: f32, q_pi: f32) -> bool {
+        !self.q_filter || q_demo > q_pi
+    }
+
+    /// The weighted behaviour-cloning loss as a tensor, for autograd: `det` is the policy's
+    /// deterministic actions on the demonstration rows (`rows x act`, tracked), `q_demo` the
+    /// critic's values of the teacher's actions there and `q_pi` of the policy's on the whole
+    /// batch; the rows and the scale are those of [`DemoConfig::add_bc_grad`]. Returns the
+    /// loss to add to the actor's, the unweighted loss and the share cloned.
+    pub fn bc_loss(
+        &self,
+        det: &Tensor,
+        a_demo: &[f32],
+        q_demo: &[f32],
+        q_pi: &[f32],
+    ) -> Result<(Tensor, f64, f64)> {
+        let (rows, act) = det.dims2()?;
+        let det_v: Vec<f32> = det.detach().flatten_all()?.to_vec1()?;
+        let q_scale = q_pi.iter().map(|q| q.abs() as f64).sum::<f64>() / q_pi.len().max(1) as f64;
+        let mut unused = vec![0.0f32; det_v.len()];
+        let (l, share) =
+            self.add_bc_grad(&det_v, a_demo, q_demo, q_pi, q_scale, act, rows, &mut unused);
+        let keep: Vec<f32> = (0..rows)
+            .map(|i| f32::from(u8::from(self.clones(q_demo[i], q_pi[i]))))
+            .collect();
+        let keep = Tensor::from_slice(&keep, (rows, 1), det.device())?;
+        let target = Tensor::from_slice(a_demo, (rows, act), det.device())?;
+        let sq = (det - target)?.sqr()?.sum_keepdim(1)?;
+        let loss = (((sq * keep)?.sum_all()? / rows as f64)? * (self.bc_weight * q_scale))?;
+        Ok((loss, l, share))
     }
 }
 

@@ -372,6 +372,19 @@ impl OffPolicyTrainer {
         })
     }
 
+    /// The environment's spaces have the buffer's dimensions.
+    fn check_spaces<E: Environment>(&self, env: &E) -> Result<()> {
+        let (o, a) = (env.observation_space().dim(), env.action_space().dim());
+        if o != self.buffer.obs_dim() || a != self.buffer.act_dim() {
+            return Err(Error::DimensionMismatch {
+                what: "environment spaces vs agent",
+                expected: self.buffer.obs_dim() + self.buffer.act_dim(),
+                got: o + a,
+            });
+        }
+        Ok(())
+    }
+
     /// Runs `episodes` episodes of `teacher` on `env` (episode `i` reset with
     /// [`demo_episode_seed`]) and keeps their transitions as the demonstrations, which every
     /// minibatch then draws from (see [`LoopConfig::demo_batch_share`]). `teacher` writes the
@@ -384,15 +397,9 @@ impl OffPolicyTrainer {
         episodes: usize,
         teacher: &mut Teacher<'_, E>,
     ) -> Result<DemoSummary> {
+        self.check_spaces(env)?;
         let act_space = env.action_space().clone();
         let (obs_dim, act_dim) = (self.buffer.obs_dim(), self.buffer.act_dim());
-        if env.observation_space().dim() != obs_dim || act_space.dim() != act_dim {
-            return Err(Error::DimensionMismatch {
-                what: "environment spaces vs agent",
-                expected: obs_dim + act_dim,
-                got: env.observation_space().dim() + act_space.dim(),
-            });
-        }
         let mut demos = ReplayBuffer::new(obs_dim, act_dim, usize::MAX)?;
         let (mut a_env, mut a_scaled) = (vec![0.0f32; act_dim], vec![0.0f32; act_dim]);
         let mut summary = DemoSummary {
@@ -477,16 +484,9 @@ impl OffPolicyTrainer {
         total_steps: u64,
         callbacks: &mut [&mut dyn Callback],
     ) -> Result<u64> {
-        let obs_dim = env.observation_space().dim();
+        self.check_spaces(env)?;
         let act_space = env.action_space().clone();
         let act_dim = act_space.dim();
-        if obs_dim != self.buffer.obs_dim() || act_dim != self.buffer.act_dim() {
-            return Err(Error::DimensionMismatch {
-                what: "environment spaces vs agent",
-                expected: self.buffer.obs_dim() + self.buffer.act_dim(),
-                got: obs_dim + act_dim,
-            });
-        }
         if !act_space.is_bounded() {
             return Err(Error::InvalidSpace {
                 reason: "the action space must be bounded".into(),

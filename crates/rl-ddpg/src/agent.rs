@@ -294,36 +294,16 @@ impl DdpgNets {
         ];
         let mut total_loss = actor_loss.clone();
         if bc {
-            // Behaviour cloning of the demonstration rows (DemoConfig::add_bc_grad's rows and
-            // scale), through autograd.
+            // Behaviour cloning of the demonstration rows' actions.
             let q_demo: Vec<f32> = q.narrow(0, 0, demo_rows)?.flatten_all()?.to_vec1()?;
             let q_pi: Vec<f32> = q_pi.detach().flatten_all()?.to_vec1()?;
-            let q_scale = q_pi.iter().map(|v| v.abs() as f64).sum::<f64>() / b as f64;
-            let a_demo = &batch.actions[..demo_rows * self.act_dim];
-            let det = a_pi.narrow(0, 0, demo_rows)?;
-            let det_v: Vec<f32> = det.detach().flatten_all()?.to_vec1()?;
-            let mut unused = vec![0.0f32; det_v.len()];
-            let (l, share) = self.config.demo.add_bc_grad(
-                &det_v,
-                a_demo,
+            let (bc_loss, l, share) = self.config.demo.bc_loss(
+                &a_pi.narrow(0, 0, demo_rows)?,
+                &batch.actions[..demo_rows * self.act_dim],
                 &q_demo,
                 &q_pi,
-                q_scale,
-                self.act_dim,
-                demo_rows,
-                &mut unused,
-            );
-            let keep: Vec<f32> = (0..demo_rows)
-                .map(|i| {
-                    let cloned = !self.config.demo.q_filter || q_demo[i] > q_pi[i];
-                    if cloned { 1.0 } else { 0.0 }
-                })
-                .collect();
-            let keep = Tensor::from_slice(&keep, (demo_rows, 1), dev)?;
-            let target = Tensor::from_slice(a_demo, (demo_rows, self.act_dim), dev)?;
-            let sq = (det - target)?.sqr()?.sum_keepdim(1)?;
-            let bc_loss = ((sq * keep)?.sum_all()? / demo_rows as f64)?;
-            total_loss = (total_loss + (bc_loss * (self.config.demo.bc_weight * q_scale))?)?;
+            )?;
+            total_loss = (total_loss + bc_loss)?;
             out.push((names::BC_LOSS, l));
             out.push((names::BC_CLONED, share));
         }

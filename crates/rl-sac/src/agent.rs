@@ -435,35 +435,16 @@ impl SacNets {
         let actor_loss = ((logp_pi * alpha)? - &q_pi)?.mean_all()?;
         let mut total_loss = actor_loss.clone();
         if bc {
-            // Behaviour cloning of the demonstration rows' actions by tanh(mean), the rows
-            // chosen on the host (see DemoConfig::add_bc_grad).
+            // Behaviour cloning of the demonstration rows' actions by tanh(mean).
             let q_pi: Vec<f32> = q_pi.detach().flatten_all()?.to_vec1()?;
-            let q_scale = q_pi.iter().map(|q| q.abs() as f64).sum::<f64>() / b as f64;
-            let a_demo = &batch.actions[..demo_rows * self.act_dim];
             let (mean, _) = self.actor_heads(&obs.narrow(0, 0, demo_rows)?, true)?;
-            let det: Vec<f32> = mean.tanh()?.detach().flatten_all()?.to_vec1()?;
-            let mut unused = vec![0.0f32; det.len()];
-            let (l, share) = self.config.demo.add_bc_grad(
-                &det,
-                a_demo,
+            let (bc_loss, l, share) = self.config.demo.bc_loss(
+                &mean.tanh()?,
+                &batch.actions[..demo_rows * self.act_dim],
                 &q_demo,
                 &q_pi,
-                q_scale,
-                self.act_dim,
-                demo_rows,
-                &mut unused,
-            );
-            let keep: Vec<f32> = (0..demo_rows)
-                .map(|i| {
-                    let cloned = !self.config.demo.q_filter || q_demo[i] > q_pi[i];
-                    if cloned { 1.0 } else { 0.0 }
-                })
-                .collect();
-            let keep = Tensor::from_slice(&keep, (demo_rows, 1), dev)?;
-            let target = Tensor::from_slice(a_demo, (demo_rows, self.act_dim), dev)?;
-            let sq = (mean.tanh()? - target)?.sqr()?.sum_keepdim(1)?;
-            let bc_loss = ((sq * keep)?.sum_all()? / demo_rows as f64)?;
-            total_loss = (total_loss + (bc_loss * (self.config.demo.bc_weight * q_scale))?)?;
+            )?;
+            total_loss = (total_loss + bc_loss)?;
             out.push((names::BC_LOSS, l));
             out.push((names::BC_CLONED, share));
         }
