@@ -122,8 +122,16 @@ impl DemoConfig {
         let det_v: Vec<f32> = det.detach().flatten_all()?.to_vec1()?;
         let q_scale = q_pi.iter().map(|q| q.abs() as f64).sum::<f64>() / q_pi.len().max(1) as f64;
         let mut unused = vec![0.0f32; det_v.len()];
-        let (l, share) =
-            self.add_bc_grad(&det_v, a_demo, q_demo, q_pi, q_scale, act, rows, &mut unused);
+        let (l, share) = self.add_bc_grad(
+            &det_v,
+            a_demo,
+            q_demo,
+            q_pi,
+            q_scale,
+            act,
+            rows,
+            &mut unused,
+        );
         let keep: Vec<f32> = (0..rows)
             .map(|i| f32::from(u8::from(self.clones(q_demo[i], q_pi[i]))))
             .collect();
