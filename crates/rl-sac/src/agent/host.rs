@@ -440,6 +440,29 @@ mod tests {
         }
     }
 
+    /// The critics of `host` copied into `reference`, then `reference`'s sample on `obs` with
+    /// `eps`: its `log π` and the two critics' values, for the actor loss through autograd.
+    fn actor_inputs(
+        host: &SacNets,
+        reference: &SacNets,
+        obs: &Tensor,
+        eps: &[f32],
+    ) -> (Tensor, Tensor, Tensor) {
+        for (h, r) in host
+            .qf1
+            .vars()
+            .chain(host.qf2.vars())
+            .zip(reference.qf1.vars().chain(reference.qf2.vars()))
+        {
+            r.set(&h.as_tensor().copy().unwrap()).unwrap();
+        }
+        let (a_pi, logp) = reference.sample_action(obs, &tensor(eps, B), true).unwrap();
+        let x_pi = Tensor::cat(&[obs, &a_pi], 1).unwrap();
+        let p1 = reference.qf1.forward_reference(&x_pi).unwrap();
+        let p2 = reference.qf2.forward_reference(&x_pi).unwrap();
+        (logp, p1, p2)
+    }
+
     /// The hand-written gradients against candle's autograd of the same losses: the critics'
     /// on the weights before the update, the actor's through the critics after their step.
     /// Narrow log-std bounds put some outputs on the clamp's flat parts; the buffers come dirty
@@ -492,20 +515,7 @@ mod tests {
             }
 
             // The actor loss through the host's updated critics.
-            for (h, r) in host
-                .qf1
-                .vars()
-                .chain(host.qf2.vars())
-                .zip(reference.qf1.vars().chain(reference.qf2.vars()))
-            {
-                r.set(&h.as_tensor().copy().unwrap()).unwrap();
-            }
-            let (a_pi, logp) = reference
-                .sample_action(&obs, &tensor(&e_pi, B), true)
-                .unwrap();
-            let x_pi = Tensor::cat(&[&obs, &a_pi], 1).unwrap();
-            let p1 = reference.qf1.forward_reference(&x_pi).unwrap();
-            let p2 = reference.qf2.forward_reference(&x_pi).unwrap();
+            let (logp, p1, p2) = actor_inputs(&host, &reference, &obs, &e_pi);
             let loss = ((logp * alpha).unwrap() - p1.minimum(&p2).unwrap())
                 .unwrap()
                 .mean_all()
@@ -552,20 +562,7 @@ mod tests {
             .to_vec1::<f32>()
             .unwrap();
         let metrics = host.update_host(&batch, &e_pi, &e_next).unwrap();
-        for (h, r) in host
-            .qf1
-            .vars()
-            .chain(host.qf2.vars())
-            .zip(reference.qf1.vars().chain(reference.qf2.vars()))
-        {
-            r.set(&h.as_tensor().copy().unwrap()).unwrap();
-        }
-        let (a_pi, logp) = reference
-            .sample_action(&obs, &tensor(&e_pi, B), true)
-            .unwrap();
-        let x_pi = Tensor::cat(&[&obs, &a_pi], 1).unwrap();
-        let p1 = reference.qf1.forward_reference(&x_pi).unwrap();
-        let p2 = reference.qf2.forward_reference(&x_pi).unwrap();
+        let (logp, p1, p2) = actor_inputs(&host, &reference, &obs, &e_pi);
         let q_pi = p1.minimum(&p2).unwrap();
         let q_pi_v = q_pi.flatten_all().unwrap().to_vec1::<f32>().unwrap();
         let q_scale = q_pi_v.iter().map(|q| q.abs() as f64).sum::<f64>() / B as f64;
