@@ -22,8 +22,9 @@ use veer::experiments::{Algo, RunConfig, TrainOptions, apply_variant, parse_guid
 /// The configuration trained by default with RRT guidance, and why (docs/results.md).
 const DEFAULT_VARIANT: (&str, &str) = (
     "demo_bc_fixedref",
-    "with the paper's literal configuration SAC reaches the target in 0% of episodes; \
-     this one (50 RRT-tracker demonstrations cloned, one reference path) is the best measured",
+    "the paper's literal configuration reaches the target in 0% of episodes; this one \
+     (50 RRT-tracker demonstrations cloned, one reference path) reached 100% on 2 seeds at \
+     30k steps and 99% at 100k",
 );
 
 /// mimalloc: a training allocates and frees large tensors thousands of times a second.
