@@ -1,4 +1,5 @@
-//! Collision benches: arm vs two spheres (FK included) against parry's generic dispatch and the
+//! Collision benches: arm vs two spheres (FK included) on the three geometries (fitted hulls, the
+//! default; primitives; convex hulls only) against parry's generic dispatch and the
 //! `k` crate's FK plus parry, motion checks of a 0.5 rad segment, and self-collision.
 
 use std::hint::black_box;
@@ -10,13 +11,28 @@ use parry3d_f64::query;
 use parry3d_f64::shape::Ball;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use veer_collision::{ArmChecker, CheckerConfig, RobotCollisionModel, Sphere, convert};
+use veer_collision::{
+    ArmChecker, CheckerConfig, ModelGeometry, ModelOptions, RobotCollisionModel, Sphere, convert,
+};
 
 const URDF_PATH: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/tests/data/kuka_iiwa_primitives.urdf"
 );
 const N: usize = 64;
+
+/// The built-in iiwa's checker on one of the three collision geometries.
+fn checker_on(geometry: ModelGeometry, self_collision: bool) -> ArmChecker {
+    let config = CheckerConfig {
+        self_collision,
+        model: ModelOptions {
+            geometry,
+            ..ModelOptions::default()
+        },
+        ..CheckerConfig::default()
+    };
+    ArmChecker::new(veer_kinematics::Robot::kuka_iiwa(), config).unwrap()
+}
 
 struct Problem {
     q: Vec<f64>,
@@ -83,6 +99,25 @@ fn arm_vs_spheres(c: &mut Criterion) {
             )
         })
     });
+    // The same query on the other two geometries (fitted hulls are the default above).
+    for (name, geometry) in [
+        ("veer_primitives_fk_included", ModelGeometry::Primitives),
+        ("veer_convex_hulls_fk_included", ModelGeometry::ConvexHulls),
+    ] {
+        let other = checker_on(geometry, true);
+        let mut scratch = other.scratch();
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                i = (i + 1) % N;
+                let p = &ps[i];
+                black_box(
+                    other
+                        .min_signed_distance(black_box(&p.q), &p.spheres, &mut scratch)
+                        .unwrap(),
+                )
+            })
+        });
+    }
     g.bench_function("veer_per_sphere_fk_included", |b| {
         let mut out = [0.0; 2];
         b.iter(|| {
@@ -177,14 +212,16 @@ fn motion(c: &mut Criterion) {
         Sphere::new(Point3::new(0.5, 0.3, 0.6), 0.1),
         Sphere::new(Point3::new(-0.4, -0.4, 0.9), 0.1),
     ];
-    // Free 0.5 rad segments (inf-norm), so the whole segment is checked.
+    // Free 0.5 rad segments (inf-norm) on the loosest geometry, so the whole segment is
+    // checked on all three.
+    let primitives = checker_on(ModelGeometry::Primitives, true);
     let mut segs = Vec::new();
     while segs.len() < 16 {
         let q0 = checker.robot().sample_q(&mut rng);
         let dir: Vec<f64> = (0..7).map(|_| rng.random_range(-1.0..1.0)).collect();
         let m = dir.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         let q1: Vec<f64> = q0.iter().zip(&dir).map(|(a, d)| a + 0.5 * d / m).collect();
-        if checker
+        if primitives
             .check_motion_discrete(&q0, &q1, &spheres, 1e-3, &mut scratch)
             .unwrap()
             .is_valid()
@@ -204,6 +241,29 @@ fn motion(c: &mut Criterion) {
             )
         })
     });
+    for (name, geometry) in [
+        (
+            "certified_with_self_collision_primitives",
+            ModelGeometry::Primitives,
+        ),
+        (
+            "certified_with_self_collision_convex_hulls",
+            ModelGeometry::ConvexHulls,
+        ),
+    ] {
+        let other = checker_on(geometry, true);
+        let mut scratch = other.scratch();
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                i = (i + 1) % segs.len();
+                black_box(
+                    other
+                        .check_motion_certified(&segs[i].0, &segs[i].1, &spheres, &mut scratch)
+                        .unwrap(),
+                )
+            })
+        });
+    }
     let no_self = ArmChecker::new(
         veer_kinematics::Robot::kuka_iiwa(),
         CheckerConfig {
@@ -274,6 +334,29 @@ fn self_collision(c: &mut Criterion) {
             )
         })
     });
+    for (name, geometry) in [
+        (
+            "self_collision_first_hit_primitives",
+            ModelGeometry::Primitives,
+        ),
+        (
+            "self_collision_first_hit_convex_hulls",
+            ModelGeometry::ConvexHulls,
+        ),
+    ] {
+        let other = checker_on(geometry, true);
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                i = (i + 1) % N;
+                black_box(
+                    other
+                        .model()
+                        .self_collision(black_box(&poses[i]), other.acm(), 0.0)
+                        .unwrap(),
+                )
+            })
+        });
+    }
     g.finish();
 }
 

@@ -21,7 +21,8 @@ pub struct CheckerConfig {
     pub margin_m: f64,
     /// Also check self-collision between links not allowed by the matrix (default `true`).
     pub self_collision: bool,
-    /// Two links self-collide when their signed distance is below this, m (default 0).
+    /// Two links self-collide when their signed distance is below this, m (default 0.001:
+    /// PyBullet's hull margin, so that the fitted hulls decide as its meshes do).
     pub self_margin_m: f64,
     /// Most states the certified motion check evaluates before giving up as
     /// [`MotionStatus::Undecided`] (default 10,000).
@@ -35,7 +36,7 @@ impl Default for CheckerConfig {
         Self {
             margin_m: DEFAULT_MARGIN_M,
             self_collision: true,
-            self_margin_m: 0.0,
+            self_margin_m: 0.001,
             max_certified_states: 10_000,
             model: ModelOptions::default(),
         }
@@ -188,7 +189,9 @@ fn check_param(name: &'static str, value: f64, ok: bool, reason: &'static str) -
 }
 
 impl ArmChecker {
-    /// Builds the collision model from the robot's URDF; joint-adjacent links may touch.
+    /// Builds the collision model from the robot's URDF; joint-adjacent links may touch (on the
+    /// built-in iiwa's fitted hulls, also the pairs its derived matrix allows:
+    /// [`AllowedCollisionMatrix::kuka_iiwa`]).
     pub fn new(robot: Robot, config: CheckerConfig) -> Result<Self> {
         check_param("margin_m", config.margin_m, true, "must be finite")?;
         check_param(
@@ -198,7 +201,11 @@ impl ArmChecker {
             "must be finite",
         )?;
         let model = RobotCollisionModel::from_robot_with(&robot, &config.model)?;
-        let acm = AllowedCollisionMatrix::adjacent(&robot);
+        let acm = if model.is_fitted_iiwa() {
+            AllowedCollisionMatrix::kuka_iiwa(&model)?
+        } else {
+            AllowedCollisionMatrix::adjacent(&robot)
+        };
         let rates = displacement_rates(&robot, &model);
         let mut me = Self {
             robot,

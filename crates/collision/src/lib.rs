@@ -3,6 +3,7 @@
 mod checker;
 pub mod convert;
 mod error;
+mod hull;
 mod mesh;
 mod model;
 mod obstacle;
@@ -13,9 +14,12 @@ pub use checker::{
     ArmChecker, CheckerConfig, DEFAULT_MARGIN_M, MotionCheck, MotionStatus, Scratch,
 };
 pub use error::{CollisionError, Result};
-pub use model::{CollisionLink, LinkDistance, MeshHandling, ModelOptions, RobotCollisionModel};
+pub use hull::{FitOptions, FitReport, HullSet, LinkHull, SupportPlanes};
+pub use model::{
+    CollisionLink, LinkDistance, MeshHandling, ModelGeometry, ModelOptions, RobotCollisionModel,
+};
 pub use obstacle::{BackAndForth, Motion, ObstacleMotion, Sphere, SphereObstacle};
-pub use self_collision::{AllowedCollisionMatrix, SelfCollision};
+pub use self_collision::{AllowedCollisionMatrix, DerivedAcm, PairReach, SelfCollision};
 pub use shape::{CollisionShape, ShapeKind};
 
 pub use parry3d_f64 as parry;

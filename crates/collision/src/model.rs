@@ -7,8 +7,10 @@ use parry3d_f64::shape::Ball;
 use serde::{Deserialize, Serialize};
 use veer_kinematics::{Geometry, Lanes, PoseLanes, Robot};
 
+use std::sync::Arc;
+
 use crate::shape::{CollisionShape, bounding_sphere_of_spheres};
-use crate::{CollisionError, Result, Sphere, convert, mesh};
+use crate::{CollisionError, HullSet, LinkHull, Result, Sphere, convert, mesh};
 
 /// What to do with a URDF `<mesh>` collision element.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -18,6 +20,22 @@ pub enum MeshHandling {
     ConvexHull,
     /// Refuse meshes with [`CollisionError::Unsupported`].
     Error,
+}
+
+/// Which geometry a model gives the links that have fitted hull data ([`HullSet::kuka_iiwa`]:
+/// the built-in iiwa, recognised by its link names and primitives).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelGeometry {
+    /// The URDF's primitives bound the distance from below, and so do the fitted hull's support
+    /// planes; the larger bound wins. Link pairs whose primitives come close are decided on the
+    /// hulls (parry). Conservative, and within millimetres of the meshes. The default.
+    #[default]
+    Fitted,
+    /// The URDF's primitives only (closed form; enclosing, centimetres loose on the iiwa).
+    Primitives,
+    /// The fitted convex hulls only, through parry's GJK (exact, slower).
+    ConvexHulls,
 }
 
 /// How a [`RobotCollisionModel`] is built from a URDF.
@@ -33,6 +51,8 @@ pub struct ModelOptions {
     pub capsule_tolerance_m: f64,
     /// What to do with meshes (default: convex hull).
     pub mesh: MeshHandling,
+    /// Fitted hulls or primitives, where fitted data exists (default: fitted).
+    pub geometry: ModelGeometry,
 }
 
 impl Default for ModelOptions {
@@ -41,17 +61,26 @@ impl Default for ModelOptions {
             merge_capsules: true,
             capsule_tolerance_m: 1e-6,
             mesh: MeshHandling::ConvexHull,
+            geometry: ModelGeometry::Fitted,
         }
     }
 }
 
-/// The collision shapes of one link, with a sphere enclosing them all.
+/// The collision shapes of one link, with a sphere enclosing them all, and optionally the
+/// fitted hull that refines them ([`ModelGeometry::Fitted`]).
 #[derive(Debug, Clone)]
 pub struct CollisionLink {
     name: String,
     shapes: Vec<CollisionShape>,
     bounding_center_m: Point3<f64>,
     bounding_radius_m: f64,
+    hull: Option<Arc<LinkHull>>,
+    /// How far the hull pokes out of the shapes (m, 0 when they enclose it): their distances
+    /// are lowered by it, so that they stay lower bounds of the hull's.
+    hull_excess_m: f64,
+    /// How far the shapes reach beyond the hull (m): the hull's distance is at most the shapes'
+    /// plus this, which lets the nearest-link search skip links early.
+    hull_gap_m: f64,
 }
 
 impl CollisionLink {
@@ -67,7 +96,58 @@ impl CollisionLink {
             shapes,
             bounding_center_m: c,
             bounding_radius_m: r,
+            hull: None,
+            hull_excess_m: 0.0,
+            hull_gap_m: 0.0,
         }
+    }
+
+    /// The link refined by a fitted hull: its shapes must enclose the hull (they remain the
+    /// broad phase and a lower bound; see [`ModelGeometry::Fitted`]).
+    pub fn with_hull(mut self, hull: Arc<LinkHull>) -> Self {
+        self.hull_excess_m = hull
+            .vertices_m()
+            .iter()
+            .map(|v| {
+                self.shapes
+                    .iter()
+                    .map(|s| s.signed_distance_to_point(v))
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .fold(0.0, f64::max);
+        self.bounding_radius_m += self.hull_excess_m;
+        // The distance to the hull is convex, so over each shape it peaks at an extreme point.
+        self.hull_gap_m = self
+            .shapes
+            .iter()
+            .map(|s| {
+                let (pts, spacing) = s.extreme_points();
+                pts.iter()
+                    .map(|p| hull.shape().signed_distance_to_point(p))
+                    .fold(0.0, f64::max)
+                    + spacing
+            })
+            .fold(0.0, f64::max);
+        self.hull = Some(hull);
+        self
+    }
+
+    /// How far the fitted hull pokes out of the shapes, m (0 without a hull).
+    pub(crate) fn hull_excess_m(&self) -> f64 {
+        self.hull_excess_m
+    }
+
+    /// The shapes parry's queries use: the fitted hull where there is one, else the shapes.
+    fn parry_shapes(&self) -> &[CollisionShape] {
+        match &self.hull {
+            Some(h) => std::slice::from_ref(h.shape()),
+            None => &self.shapes,
+        }
+    }
+
+    /// The fitted hull refining the shapes, if any.
+    pub fn hull(&self) -> Option<&LinkHull> {
+        self.hull.as_deref()
     }
 
     /// The link's name (as in the URDF).
@@ -90,14 +170,30 @@ impl CollisionLink {
         self.bounding_radius_m
     }
 
-    /// Signed distance from a point in the link frame to the union of the shapes (`+inf` without shapes).
+    /// Signed distance from a point in the link frame to the union of the shapes (`+inf` without
+    /// shapes), raised to the fitted hull's support-plane bound where there is one: a lower
+    /// bound of the distance to the hull, exact on its faces.
     #[inline]
     pub fn signed_distance_to_point(&self, p_link: &Point3<f64>) -> f64 {
+        self.signed_distance_refined_below(p_link, f64::INFINITY)
+    }
+
+    /// [`Self::signed_distance_to_point`], with the hull consulted only when the shapes' distance
+    /// is below `refine_below` (above it, the shapes' lower bound is returned).
+    #[inline]
+    pub(crate) fn signed_distance_refined_below(
+        &self,
+        p_link: &Point3<f64>,
+        refine_below: f64,
+    ) -> f64 {
         let mut best = f64::INFINITY;
         for s in &self.shapes {
             best = best.min(s.signed_distance_to_point(p_link));
         }
-        best
+        match &self.hull {
+            Some(h) if best < refine_below => h.lower_bound(p_link, best - self.hull_excess_m),
+            _ => best - self.hull_excess_m,
+        }
     }
 }
 
@@ -123,7 +219,12 @@ pub struct LinkDistance {
 pub struct RobotCollisionModel {
     links: Vec<CollisionLink>,
     active: Vec<usize>,
+    fitted_iiwa: bool,
 }
+
+/// The certified motion check consults a link's fitted hull when its primitives come closer to
+/// a sphere than this (m); farther away their looser bound costs it little.
+const LANE_REFINE_BELOW_M: f64 = 0.05;
 
 /// Prediction distance passed to parry so that it always reports a contact (m).
 const PARRY_PREDICTION_M: f64 = 1.0e6;
@@ -244,7 +345,13 @@ impl RobotCollisionModel {
             }
             links.push(CollisionLink::new(link.name.clone(), shapes));
         }
-        Ok(Self::from_links(links))
+        let fitted_iiwa = options.geometry != ModelGeometry::Primitives
+            && attach_fitted(&mut links, options.geometry)? == links.len()
+            && links.len() == HullSet::kuka_iiwa().links().len();
+        Ok(Self {
+            fitted_iiwa,
+            ..Self::from_links(links)
+        })
     }
 
     /// Builds a model directly from links (index `i` must match the pose index `i` of the queries).
@@ -252,7 +359,17 @@ impl RobotCollisionModel {
         let active = (0..links.len())
             .filter(|&i| !links[i].shapes.is_empty())
             .collect();
-        Self { links, active }
+        Self {
+            links,
+            active,
+            fitted_iiwa: false,
+        }
+    }
+
+    /// Whether this is the built-in iiwa on its fitted hulls (every link recognised), which
+    /// [`crate::ArmChecker`] gives its derived allowed-collision matrix.
+    pub fn is_fitted_iiwa(&self) -> bool {
+        self.fitted_iiwa
     }
 
     /// All links, in robot order (some may have no shapes).
@@ -336,30 +453,47 @@ impl RobotCollisionModel {
     ) -> Result<Option<LinkDistance>> {
         check_poses(poses, self.links.len())?;
         sphere.check(0)?;
-        let mut best: Option<(usize, usize, f64)> = None;
+        let mut best: Option<(usize, f64)> = None;
         for &l in &self.active {
             let link = &self.links[l];
             let p = poses[l].inverse_transform_point(&sphere.center_m);
-            if let Some((_, _, d)) = best {
-                if (p - link.bounding_center_m).norm() - link.bounding_radius_m >= d {
-                    continue;
-                }
+            let bound = best.map_or(f64::INFINITY, |(_, d)| d);
+            if (p - link.bounding_center_m).norm() - link.bounding_radius_m >= bound {
+                continue;
             }
-            for (k, s) in link.shapes.iter().enumerate() {
-                let d = s.signed_distance_to_point(&p);
-                if best.is_none_or(|(_, _, b)| d < b) {
-                    best = Some((l, k, d));
-                }
+            let d = link.signed_distance_refined_below(&p, bound);
+            if d < bound {
+                best = Some((l, d));
             }
         }
-        Ok(best.map(|(l, k, _)| {
+        Ok(best.map(|(l, sdf)| {
+            let link = &self.links[l];
             let p = poses[l].inverse_transform_point(&sphere.center_m);
-            let c = self.links[l].shapes[k].closest(&p);
-            let n_world = poses[l] * c.normal;
+            // the witness of whichever bound gave the distance: a support plane, or a shape
+            let (surface, normal) = match link.hull() {
+                Some(h) if sdf > link.signed_distance_refined_below(&p, f64::NEG_INFINITY) => {
+                    let (v, n) = h.lower_bound_witness(&p);
+                    (p - n * v, n)
+                }
+                _ => {
+                    let c = link
+                        .shapes
+                        .iter()
+                        .map(|s| s.closest(&p))
+                        .min_by(|a, b| a.sdf.total_cmp(&b.sdf))
+                        .unwrap_or(crate::shape::Closest {
+                            sdf,
+                            surface: p,
+                            normal: nalgebra::Vector3::z(),
+                        });
+                    (c.surface, c.normal)
+                }
+            };
+            let n_world = poses[l] * normal;
             LinkDistance {
                 link: l,
-                signed_distance_m: c.sdf - sphere.radius_m,
-                point_on_link_m: poses[l] * c.surface,
+                signed_distance_m: sdf - sphere.radius_m,
+                point_on_link_m: poses[l] * surface,
                 point_on_sphere_m: sphere.center_m - n_world * sphere.radius_m,
             }
         }))
@@ -380,20 +514,9 @@ impl RobotCollisionModel {
         poses: &[Isometry3<f64>],
         spheres: &[Sphere],
     ) -> f64 {
-        let mut best = f64::INFINITY;
-        for &l in &self.active {
-            let link = &self.links[l];
-            let pose = &poses[l];
-            for s in spheres {
-                let p = pose.inverse_transform_point(&s.center_m);
-                let lb = (p - link.bounding_center_m).norm() - link.bounding_radius_m - s.radius_m;
-                if lb >= best {
-                    continue;
-                }
-                best = best.min(link.signed_distance_to_point(&p) - s.radius_m);
-            }
-        }
-        best
+        spheres.iter().fold(f64::INFINITY, |best, s| {
+            self.sphere_min_below(poses, s, best)
+        })
     }
 
     /// For each sphere `i`, the minimum signed distance between the arm and it, written to `out[i]` (m).
@@ -425,18 +548,59 @@ impl RobotCollisionModel {
         out: &mut [f64],
     ) {
         for (s, o) in spheres.iter().zip(out.iter_mut()) {
-            let mut best = f64::INFINITY;
-            for &l in &self.active {
-                let link = &self.links[l];
-                let p = poses[l].inverse_transform_point(&s.center_m);
-                let lb = (p - link.bounding_center_m).norm() - link.bounding_radius_m - s.radius_m;
-                if lb >= best {
-                    continue;
-                }
-                best = best.min(link.signed_distance_to_point(&p) - s.radius_m);
-            }
-            *o = best;
+            *o = self.sphere_min_below(poses, s, f64::INFINITY);
         }
+    }
+
+    /// The arm's minimum signed distance to sphere `s`, or `best` when nothing is nearer (m).
+    ///
+    /// Two passes: the primitives' distances of every link the bounding spheres cannot rule out,
+    /// then the fitted hulls of the nearest links in order, until the next link's primitive
+    /// bound (which the hull only raises) is no nearer than the best so far. Usually one or
+    /// two hulls are consulted.
+    #[inline]
+    fn sphere_min_below(&self, poses: &[Isometry3<f64>], s: &Sphere, mut best: f64) -> f64 {
+        const MAX: usize = 16;
+        let mut cand = [(0.0, 0usize, Point3::origin()); MAX];
+        let mut n = 0;
+        // the least upper bound so far: no link farther than it can be the nearest
+        let mut upper = best;
+        for &l in &self.active {
+            let link = &self.links[l];
+            let p = poses[l].inverse_transform_point(&s.center_m);
+            let lb = (p - link.bounding_center_m).norm() - link.bounding_radius_m - s.radius_m;
+            if lb >= upper {
+                continue;
+            }
+            if link.hull.is_none() || n == MAX {
+                let d = link.signed_distance_to_point(&p) - s.radius_m;
+                best = best.min(d);
+                upper = upper.min(d);
+                continue;
+            }
+            let d = link.signed_distance_refined_below(&p, f64::NEG_INFINITY) - s.radius_m;
+            if d < upper {
+                cand[n] = (d, l, p);
+                n += 1;
+                upper = upper.min(d + link.hull_excess_m + link.hull_gap_m);
+            }
+        }
+        let cand = &mut cand[..n];
+        cand.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        for &(d, l, p) in cand.iter() {
+            if d >= best {
+                break;
+            }
+            if let Some(h) = &self.links[l].hull {
+                // the map can only raise the planes' bound: skip it when that is no nearer
+                let known = d + s.radius_m;
+                let b = h.planes_bound(&p, known);
+                if b - s.radius_m < best {
+                    best = best.min(h.map_bound(&p, known, b) - s.radius_m);
+                }
+            }
+        }
+        best
     }
 
     /// Minimum signed distance of link `l` to any of `spheres` (m) in each of `L` poses of it
@@ -448,14 +612,27 @@ impl RobotCollisionModel {
         l: usize,
         spheres: &[Sphere],
     ) -> Lanes<L> {
+        let link = &self.links[l];
         let mut best = [f64::INFINITY; L];
         for s in spheres {
             let p = pose.inverse_transform_point(&s.center_m);
-            for shape in &self.links[l].shapes {
-                let d = shape.signed_distance_lanes(&p);
+            let mut d = [f64::INFINITY; L];
+            for shape in &link.shapes {
+                let ds = shape.signed_distance_lanes(&p);
                 for k in 0..L {
-                    best[k] = best[k].min(d[k] - s.radius_m);
+                    d[k] = d[k].min(ds[k]);
                 }
+            }
+            if let Some(h) = &link.hull {
+                for d in d.iter_mut() {
+                    *d -= link.hull_excess_m;
+                }
+                if (0..L).any(|k| d[k] - s.radius_m < LANE_REFINE_BELOW_M) {
+                    d = h.lower_bound_lanes(&p, &d);
+                }
+            }
+            for k in 0..L {
+                best[k] = best[k].min(d[k] - s.radius_m);
             }
         }
         best
@@ -487,7 +664,9 @@ impl RobotCollisionModel {
                 if lb >= margin_m {
                     continue;
                 }
-                if link.signed_distance_to_point(&p) - s.radius_m < margin_m {
+                if link.signed_distance_refined_below(&p, margin_m + s.radius_m) - s.radius_m
+                    < margin_m
+                {
                     return Ok(true);
                 }
             }
@@ -510,7 +689,7 @@ impl RobotCollisionModel {
         let ball = Ball::new(sphere.radius_m);
         let ball_pose = Pose::from_translation(convert::vec_from_point(&sphere.center_m));
         let mut best = f64::INFINITY;
-        for s in &self.links[link].shapes {
+        for s in self.links[link].parry_shapes() {
             let pose = world_from_link * *s.link_from_parry();
             let c = query::contact(
                 &pose,
@@ -540,7 +719,7 @@ impl RobotCollisionModel {
         let mut best: Option<LinkDistance> = None;
         for &l in &self.active {
             let world_from_link = convert::pose_from_isometry(&poses[l]);
-            for s in &self.links[l].shapes {
+            for s in self.links[l].parry_shapes() {
                 let pose = world_from_link * *s.link_from_parry();
                 let c = query::contact(
                     &pose,
@@ -564,6 +743,52 @@ impl RobotCollisionModel {
         }
         Ok(best)
     }
+}
+
+/// Gives the links of the built-in iiwa their fitted hulls ([`HullSet::kuka_iiwa`]): a link is
+/// recognised by its name and by primitives equal to the built-in ones (a changed link, a tool on
+/// the flange, keeps its own shapes).
+fn attach_fitted(links: &mut [CollisionLink], geometry: ModelGeometry) -> Result<usize> {
+    static BUILTIN: std::sync::OnceLock<Vec<CollisionLink>> = std::sync::OnceLock::new();
+    let builtin = match BUILTIN.get() {
+        Some(b) => b,
+        None => {
+            let primitives = ModelOptions {
+                geometry: ModelGeometry::Primitives,
+                ..ModelOptions::default()
+            };
+            let m = RobotCollisionModel::from_robot_with(&Robot::kuka_iiwa(), &primitives)?;
+            BUILTIN.get_or_init(|| m.links)
+        }
+    };
+    let set = HullSet::kuka_iiwa();
+    let mut matched = 0;
+    for link in links.iter_mut() {
+        let (Some(hull), Some(reference)) = (
+            set.get(&link.name),
+            builtin.iter().find(|b| b.name == link.name),
+        ) else {
+            continue;
+        };
+        let same = link.shapes.len() == reference.shapes.len()
+            && link
+                .shapes
+                .iter()
+                .zip(&reference.shapes)
+                .all(|(a, b)| a.kind() == b.kind());
+        if !same {
+            continue;
+        }
+        *link = match geometry {
+            ModelGeometry::Fitted => link.clone().with_hull(Arc::new(hull.clone())),
+            ModelGeometry::ConvexHulls => {
+                CollisionLink::new(link.name.clone(), vec![hull.shape().clone()])
+            }
+            ModelGeometry::Primitives => continue,
+        };
+        matched += 1;
+    }
+    Ok(matched)
 }
 
 /// Recognises cylinder + two end spheres of the same radius as one capsule.

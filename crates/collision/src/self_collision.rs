@@ -38,6 +38,85 @@ impl AllowedCollisionMatrix {
         self.n
     }
 
+    /// Derives the matrix as MoveIt's setup assistant does: joint-adjacent pairs are allowed,
+    /// and so is every other pair of links that never came within `clearance_m` of each other in
+    /// `samples` configurations drawn uniformly within the joint limits (`seed`). Returns the
+    /// matrix and each pair's smallest sampled signed distance.
+    pub fn derive(
+        robot: &Robot,
+        model: &RobotCollisionModel,
+        samples: usize,
+        seed: u64,
+        clearance_m: f64,
+    ) -> Result<(Self, Vec<PairReach>)> {
+        let mut m = Self::adjacent(robot);
+        let act = model.active_links().to_vec();
+        let mut reach = Vec::new();
+        for (i, &a) in act.iter().enumerate() {
+            for &b in &act[i + 1..] {
+                if !m.is_allowed(a, b) {
+                    reach.push(PairReach {
+                        link_a: model.links()[a].name().to_string(),
+                        link_b: model.links()[b].name().to_string(),
+                        min_distance_m: f64::INFINITY,
+                        allowed: false,
+                    });
+                }
+            }
+        }
+        let mut rng = crate::hull::SplitMix::new(seed);
+        let limits: Vec<(f64, f64)> = robot
+            .movable_limits()
+            .map(|l| {
+                (
+                    l.lower.max(-std::f64::consts::PI),
+                    l.upper.min(std::f64::consts::PI),
+                )
+            })
+            .collect();
+        let mut poses = vec![Isometry3::identity(); robot.num_links()];
+        let mut q = vec![0.0; limits.len()];
+        for _ in 0..samples {
+            for (v, (lo, hi)) in q.iter_mut().zip(&limits) {
+                *v = lo + (hi - lo) * rng.next_f64();
+            }
+            robot.fk(&q, &mut poses)?;
+            for r in reach.iter_mut() {
+                let (a, b) = (model.link_index(&r.link_a)?, model.link_index(&r.link_b)?);
+                let d =
+                    model.link_pair_distance(&poses, a, b, r.min_distance_m, r.min_distance_m)?;
+                r.min_distance_m = r.min_distance_m.min(d);
+            }
+        }
+        for r in reach.iter_mut() {
+            r.allowed = r.min_distance_m >= clearance_m;
+            if r.allowed {
+                m.allow(model, &r.link_a, &r.link_b)?;
+            }
+        }
+        Ok((m, reach))
+    }
+
+    /// The built-in iiwa's derived matrix (`data/kuka_iiwa_acm.json`, written by the `fit_iiwa`
+    /// example with [`Self::derive`] on the fitted hulls): adjacent pairs, and the pairs that
+    /// never came within reach.
+    pub fn kuka_iiwa(model: &RobotCollisionModel) -> Result<Self> {
+        let data: DerivedAcm = serde_json::from_str(include_str!("../data/kuka_iiwa_acm.json"))
+            .map_err(|e| CollisionError::Unsupported {
+                link: String::new(),
+                what: format!("allowed-collision data: {e}"),
+                hint: "regenerate it with the fit_iiwa example",
+            })?;
+        let mut m = Self::none(model.num_links());
+        for r in data.pairs.iter().filter(|r| r.allowed) {
+            m.allow(model, &r.link_a, &r.link_b)?;
+        }
+        for a in data.adjacent.iter() {
+            m.allow(model, &a[0], &a[1])?;
+        }
+        Ok(m)
+    }
+
     fn set(&mut self, a: usize, b: usize, v: bool) {
         self.allowed[a * self.n + b] = v;
         self.allowed[b * self.n + a] = v;
@@ -74,6 +153,34 @@ impl AllowedCollisionMatrix {
     pub fn is_allowed(&self, a: usize, b: usize) -> bool {
         a == b || a >= self.n || b >= self.n || self.allowed[a * self.n + b]
     }
+}
+
+/// How close a link pair came in [`AllowedCollisionMatrix::derive`]'s samples.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PairReach {
+    /// First link's name.
+    pub link_a: String,
+    /// Second link's name.
+    pub link_b: String,
+    /// Smallest sampled signed distance, m.
+    pub min_distance_m: f64,
+    /// Whether the pair is allowed (never within the clearance).
+    pub allowed: bool,
+}
+
+/// The data file of a derived matrix.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct DerivedAcm {
+    /// Configurations sampled.
+    pub samples: usize,
+    /// Their seed.
+    pub seed: u64,
+    /// Pairs never closer than this are allowed, m.
+    pub clearance_m: f64,
+    /// Joint-adjacent pairs (allowed).
+    pub adjacent: Vec<[String; 2]>,
+    /// Every other pair, with its smallest sampled distance.
+    pub pairs: Vec<PairReach>,
 }
 
 /// The result of a self-collision query: a pair of links and their signed distance.
@@ -177,12 +284,16 @@ pub(crate) fn shape_shape_signed_distance(
 }
 
 impl RobotCollisionModel {
-    fn link_pair_distance(
+    /// The pair's signed distance: the bounding-sphere bound when that is at least `stop_below`;
+    /// else the shapes' distance; and where both links have fitted hulls and the shapes come
+    /// closer than `refine_below`, the hulls' exact distance (parry), which the shapes enclose.
+    pub(crate) fn link_pair_distance(
         &self,
         poses: &[Isometry3<f64>],
         a: usize,
         b: usize,
         stop_below: f64,
+        refine_below: f64,
     ) -> Result<f64> {
         let (la, lb) = (&self.links()[a], &self.links()[b]);
         let ca = poses[a] * la.bounding_center_m();
@@ -197,18 +308,47 @@ impl RobotCollisionModel {
                 best = best.min(shape_shape_signed_distance(sa, &poses[a], sb, &poses[b])?);
             }
         }
+        best -= la.hull_excess_m() + lb.hull_excess_m();
+        if best < refine_below.min(stop_below) {
+            if let (Some(ha), Some(hb)) = (la.hull(), lb.hull()) {
+                let exact =
+                    shape_shape_signed_distance(ha.shape(), &poses[a], hb.shape(), &poses[b])?;
+                best = best.max(exact);
+            }
+        }
         Ok(best)
     }
 
-    /// A lower bound on the pair's signed distance: the bounding-sphere bound when it is at least
-    /// 0.1 m, the exact value otherwise (used by the certified motion check).
+    /// Signed distance between links `a` and `b` (m, negative when they overlap), on the fitted
+    /// hulls where the model has them.
+    pub fn link_pair_signed_distance(
+        &self,
+        poses: &[Isometry3<f64>],
+        a: usize,
+        b: usize,
+    ) -> Result<f64> {
+        check_poses(poses, self.num_links())?;
+        for l in [a, b] {
+            if l >= self.num_links() {
+                return Err(CollisionError::LinkOutOfRange {
+                    index: l,
+                    num_links: self.num_links(),
+                });
+            }
+        }
+        self.link_pair_distance(poses, a, b, f64::INFINITY, f64::INFINITY)
+    }
+
+    /// A lower bound on the pair's signed distance (used by the certified motion check): the
+    /// bounding-sphere bound when it is at least 0.1 m, the shapes' when they are 1 cm apart or
+    /// more, the exact value otherwise.
     pub(crate) fn link_pair_lower_or_exact(
         &self,
         poses: &[Isometry3<f64>],
         a: usize,
         b: usize,
     ) -> Result<f64> {
-        self.link_pair_distance(poses, a, b, 0.1)
+        self.link_pair_distance(poses, a, b, 0.1, 0.01)
     }
 
     /// The first pair of links (not allowed by `acm`) whose signed distance is below `margin_m`, if any.
@@ -246,7 +386,7 @@ impl RobotCollisionModel {
                 if acm.is_allowed(a, b) {
                     continue;
                 }
-                let d = self.link_pair_distance(poses, a, b, margin_m)?;
+                let d = self.link_pair_distance(poses, a, b, margin_m, margin_m)?;
                 if d < margin_m {
                     return Ok(Some(SelfCollision {
                         link_a: a,
@@ -283,7 +423,7 @@ impl RobotCollisionModel {
                     continue;
                 }
                 let stop = best.map_or(f64::INFINITY, |s| s.signed_distance_m);
-                let d = self.link_pair_distance(poses, a, b, stop)?;
+                let d = self.link_pair_distance(poses, a, b, stop, stop)?;
                 if d < stop {
                     best = Some(SelfCollision {
                         link_a: a,

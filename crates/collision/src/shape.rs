@@ -257,6 +257,91 @@ impl CollisionShape {
         }
     }
 
+    /// Points on the shape's extreme boundary (link frame), spaced at most the returned
+    /// distance apart (m): a convex function over the solid shape (such as the distance to a
+    /// convex set inside it) peaks at an extreme point, so its maximum over these points plus
+    /// that spacing bounds it over the shape. Sphere: its surface; capsule: its two caps;
+    /// cylinder: its two rims; box and convex hull: their vertices (spacing 0).
+    pub(crate) fn extreme_points(&self) -> (Vec<Point3<f64>>, f64) {
+        let fib = |n: usize| -> Vec<Vector3<f64>> {
+            let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+            (0..n)
+                .map(|i| {
+                    let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+                    let r = (1.0 - z * z).max(0.0).sqrt();
+                    let phi = golden * i as f64;
+                    Vector3::new(r * phi.cos(), r * phi.sin(), z)
+                })
+                .collect()
+        };
+        // Fibonacci points on the unit sphere are within about 3.6 / sqrt(n) of each other.
+        let n = 8000;
+        let gap = 3.6 / (n as f64).sqrt();
+        match &self.kind {
+            ShapeKind::Sphere { center_m, radius_m } => (
+                fib(n).iter().map(|u| center_m + u * *radius_m).collect(),
+                gap * radius_m,
+            ),
+            ShapeKind::Capsule { a_m, b_m, radius_m } => {
+                let axis = b_m - a_m;
+                let pts = fib(n)
+                    .iter()
+                    .map(|u| {
+                        let end = if u.dot(&axis) >= 0.0 { b_m } else { a_m };
+                        end + u * *radius_m
+                    })
+                    .collect();
+                (pts, gap * radius_m)
+            }
+            ShapeKind::Cylinder {
+                link_from_shape,
+                radius_m,
+                half_length_m,
+            } => {
+                let m = 4000;
+                let pts = (0..2 * m)
+                    .map(|i| {
+                        let phi = std::f64::consts::TAU * (i % m) as f64 / m as f64;
+                        let z = if i < m {
+                            *half_length_m
+                        } else {
+                            -half_length_m
+                        };
+                        link_from_shape * Point3::new(radius_m * phi.cos(), radius_m * phi.sin(), z)
+                    })
+                    .collect();
+                (pts, std::f64::consts::TAU * radius_m / m as f64)
+            }
+            ShapeKind::Box {
+                link_from_shape,
+                half_extents_m: h,
+            } => (
+                (0..8)
+                    .map(|k| {
+                        let sign = |bit: usize| if k & bit == 0 { 1.0 } else { -1.0 };
+                        link_from_shape * Point3::new(sign(1) * h.x, sign(2) * h.y, sign(4) * h.z)
+                    })
+                    .collect(),
+                0.0,
+            ),
+            ShapeKind::ConvexHull {
+                link_from_shape, ..
+            } => {
+                let pts = self
+                    .parry
+                    .as_convex_polyhedron()
+                    .map(|p| {
+                        p.points()
+                            .iter()
+                            .map(|v| link_from_shape * convert::point_from_vec(*v))
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                (pts, 0.0)
+            }
+        }
+    }
+
     /// Signed distance from a point (link frame) to the solid shape; negative inside.
     ///
     /// Spheres and capsules (most robot models' shapes) are computed inline.

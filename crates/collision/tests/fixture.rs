@@ -6,7 +6,8 @@ use std::collections::BTreeMap;
 use nalgebra::{Isometry3, Point3};
 use serde::Deserialize;
 use veer_collision::{
-    ArmChecker, CheckerConfig, DEFAULT_MARGIN_M, ModelOptions, RobotCollisionModel, Sphere,
+    ArmChecker, CheckerConfig, DEFAULT_MARGIN_M, ModelGeometry, ModelOptions, RobotCollisionModel,
+    Sphere,
 };
 use veer_kinematics::Robot;
 
@@ -30,6 +31,15 @@ const URDF: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/tests/data/kuka_iiwa_primitives.urdf"
 );
+
+/// The closed-form model this fixture describes (the default refines it with fitted hulls:
+/// tests/mesh_fixture.rs).
+fn primitives() -> ModelOptions {
+    ModelOptions {
+        geometry: ModelGeometry::Primitives,
+        ..ModelOptions::default()
+    }
+}
 
 fn load() -> (Robot, Vec<Case>) {
     let text = std::fs::read_to_string(concat!(
@@ -87,7 +97,7 @@ fn check_model(model: &RobotCollisionModel, robot: &Robot, cases: &[Case]) {
 #[test]
 fn per_link_signed_distances_match_reference_merged_capsules() {
     let (robot, cases) = load();
-    let model = RobotCollisionModel::from_robot(&robot).unwrap();
+    let model = RobotCollisionModel::from_robot_with(&robot, &primitives()).unwrap();
     // Links 1..6 are merged into one capsule each, links 0 and 7 are cylinders.
     for (i, l) in model.links().iter().enumerate() {
         assert_eq!(l.shapes().len(), 1, "link {i}");
@@ -100,7 +110,7 @@ fn per_link_signed_distances_match_reference_primitives() {
     let (robot, cases) = load();
     let opts = ModelOptions {
         merge_capsules: false,
-        ..ModelOptions::default()
+        ..primitives()
     };
     let model = RobotCollisionModel::from_robot_with(&robot, &opts).unwrap();
     assert_eq!(model.links()[3].shapes().len(), 3);
@@ -110,7 +120,7 @@ fn per_link_signed_distances_match_reference_primitives() {
 #[test]
 fn parry_general_path_agrees_with_reference() {
     let (robot, cases) = load();
-    let model = RobotCollisionModel::from_robot(&robot).unwrap();
+    let model = RobotCollisionModel::from_robot_with(&robot, &primitives()).unwrap();
     let mut poses = vec![Isometry3::identity(); robot.num_links()];
     let mut worst: f64 = 0.0;
     for c in &cases {
@@ -133,6 +143,7 @@ fn checker_from_q_matches_reference() {
     let (robot, cases) = load();
     let config = CheckerConfig {
         self_collision: false,
+        model: primitives(),
         ..CheckerConfig::default()
     };
     let checker = ArmChecker::new(robot, config).unwrap();

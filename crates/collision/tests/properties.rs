@@ -3,7 +3,9 @@
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
-use veer_collision::{CollisionLink, CollisionShape, RobotCollisionModel, Sphere};
+use veer_collision::{
+    CollisionLink, CollisionShape, ModelGeometry, ModelOptions, RobotCollisionModel, Sphere,
+};
 use veer_kinematics::Robot;
 
 fn iso(t: [f64; 3], r: [f64; 3]) -> Isometry3<f64> {
@@ -70,13 +72,30 @@ proptest! {
     #[test]
     fn iiwa_fast_path_equals_parry(q in proptest::collection::vec(-2.0f64..2.0, 7), c in arr3(-0.9, 0.9), rs in 0.05f64..0.2) {
         let robot = Robot::kuka_iiwa();
-        let model = RobotCollisionModel::from_robot(&robot).unwrap();
+        let primitives = ModelOptions { geometry: ModelGeometry::Primitives, ..ModelOptions::default() };
+        let model = RobotCollisionModel::from_robot_with(&robot, &primitives).unwrap();
         let poses = robot.fk_vec(&q).unwrap();
         let s = Sphere::new(Point3::new(c[0], c[1], c[2] + 0.6), rs);
         for l in 0..model.num_links() {
             let fast = model.link_signed_distance(&poses, l, &s).unwrap();
             let general = model.link_signed_distance_parry(&poses, l, &s).unwrap();
             prop_assert!((fast - general).abs() < 1e-9, "link {} fast {} parry {}", l, fast, general);
+        }
+    }
+
+    /// The fitted model's fast bound never exceeds the exact hull distance (parry's GJK on the
+    /// same hull), and stays within a centimetre of it anywhere in the workspace.
+    #[test]
+    fn iiwa_fitted_bound_is_below_the_exact_hull_distance(q in proptest::collection::vec(-2.0f64..2.0, 7), c in arr3(-0.9, 0.9), rs in 0.05f64..0.2) {
+        let robot = Robot::kuka_iiwa();
+        let model = RobotCollisionModel::from_robot(&robot).unwrap();
+        prop_assert!(model.is_fitted_iiwa());
+        let poses = robot.fk_vec(&q).unwrap();
+        let s = Sphere::new(Point3::new(c[0], c[1], c[2] + 0.6), rs);
+        for l in 0..model.num_links() {
+            let fast = model.link_signed_distance(&poses, l, &s).unwrap();
+            let exact = model.link_signed_distance_parry(&poses, l, &s).unwrap();
+            prop_assert!(fast <= exact + 1e-9 && fast >= exact - 0.01, "link {} fast {} exact {}", l, fast, exact);
         }
     }
 

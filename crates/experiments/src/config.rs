@@ -109,7 +109,7 @@ pub struct RunConfig {
 /// velocities, no tracker; the RRT path reaches the agent through its observation, its reward
 /// and, in the `demo` ones, demonstrations), with what each changes. `docs/results.md` has
 /// their screening.
-pub const VARIANTS: [(&str, &str); 10] = [
+pub const VARIANTS: [(&str, &str); 11] = [
     (
         "fixedref",
         "the planner seeded the same at every reset: one reference path, a function of time",
@@ -147,6 +147,10 @@ pub const VARIANTS: [(&str, &str); 10] = [
         "demo_bcq_fixedref",
         "demo_bc_fixedref cloning only where the critic prefers the teacher (Q-filter)",
     ),
+    (
+        "demo_bcheavy_fixedref",
+        "demo_bc_fixedref cloning five times as strongly (weight 2.0 |Q|)",
+    ),
 ];
 
 /// Applies the named variant of [`VARIANTS`] to `config` and names it so.
@@ -172,9 +176,16 @@ pub fn apply_variant(config: &mut RunConfig, name: &str) -> Result<()> {
         "extended" => config.env.observation = veer_env::ObservationMode::Extended,
         "demo" => demos(config, false, false),
         "demo_bc" => demos(config, true, false),
-        "demo_bc_fixedref" | "demo_bcq_fixedref" | "demo_bc_fixedref_potential" => {
+        "demo_bc_fixedref"
+        | "demo_bcq_fixedref"
+        | "demo_bc_fixedref_potential"
+        | "demo_bcheavy_fixedref" => {
             demos(config, true, name == "demo_bcq_fixedref");
             config.env.guidance.plan_seed = Some(0);
+            if name == "demo_bcheavy_fixedref" {
+                config.sac.demo.bc_weight = 2.0;
+                config.ddpg.demo.bc_weight = 2.0;
+            }
             if name == "demo_bc_fixedref_potential" {
                 config.env.reward.position_shaping = veer_env::PositionShaping::Potential;
             }
