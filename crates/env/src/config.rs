@@ -110,7 +110,7 @@ pub struct RewardConfig {
     pub direction_weight: f64,
     /// Eq. 6: clip bound of `(p_target - p_ee) . n`, m. Default 2.
     pub direction_clip_m: f64,
-    /// Eq. 7: divisor of `-sum 1 / (1 + |d_i|)`. Default 50.
+    /// Eq. 7: divisor of `-sum 1 / (1 + max(d_i, 0))`. Default 50.
     pub obstacle_divisor: f64,
     /// Eq. 8: weight of `-|a_hat|`. Default 1.
     pub smoothness_weight: f64,

@@ -64,11 +64,14 @@ pub fn direction_reward(
     c.direction_weight * proj.clamp(-c.direction_clip_m, c.direction_clip_m)
 }
 
-/// Eq. 7: `-sum_i 1 / (1 + |d_i|) / divisor`, `d_i` the arm-to-sphere-surface distance of obstacle `i`, m.
+/// Eq. 7: `-sum_i 1 / (1 + max(d_i, 0)) / divisor`, `d_i` the arm-to-sphere-surface signed
+/// distance of obstacle `i`, m. The paper writes `|d_i|`, which for a signed distance would shrink
+/// the penalty as the arm penetrates deeper; the clamp is the reading it intends (the largest
+/// penalty at contact and beyond).
 pub fn obstacle_reward(c: &RewardConfig, distances_m: &[f64]) -> f64 {
     -distances_m
         .iter()
-        .map(|d| 1.0 / (1.0 + d.abs()))
+        .map(|d| 1.0 / (1.0 + d.max(0.0)))
         .sum::<f64>()
         / c.obstacle_divisor
 }

@@ -112,9 +112,10 @@ fn reward_equations_by_hand() {
     assert!((direction_reward(&c, &x, &(-x * 0.01)) + 2.0).abs() < 1e-12);
     assert_eq!(direction_reward(&c, &x, &Vector3::y()), 0.0);
     assert_eq!(direction_reward(&c, &x, &Vector3::zeros()), 0.0);
-    // Eq. 7.
-    let want = -(1.0 / 1.5 + 1.0 / 2.0) / 50.0;
+    // Eq. 7: penetration (negative distance) pays the contact penalty, not less.
+    let want = -(1.0 / 1.5 + 1.0) / 50.0;
     assert!((obstacle_reward(&c, &[0.5, -1.0]) - want).abs() < 1e-15);
+    assert_eq!(obstacle_reward(&c, &[-0.2]), obstacle_reward(&c, &[0.0]));
     // Eq. 8, both norms.
     assert!((smoothness_reward(&c, &[0.1, -0.2, 0.3]) + 0.6).abs() < 1e-15);
     let l2 = RewardConfig {
