@@ -3,14 +3,18 @@
 //! Usage: `cargo run --release --example distance [URDF] < cases.txt`, where each input line is
 //! `q1 .. qN cx cy cz r` (rad, m). The built-in KUKA iiwa is used when no URDF is given.
 //! Prints one JSON line per input:
-//! `{"min_signed_distance": d, "closest_link": "...", "links": {"<link>": d, ...}, "collides": bool}`
-//! (`collides` is the paper's rule: minimum signed distance below 0.01 m). Blank lines and
-//! lines starting with `#` are skipped; a malformed line prints `{"error": "..."}`.
+//! `{"min_signed_distance": d, "closest_link": "...", "links": {"<link>": d, ...}, "collides": bool,
+//! "min_self_distance": d, "self_collision_pair": ["<link_a>", "<link_b>"] | null}`
+//! (`collides` is the paper's rule: minimum signed distance below 0.01 m; `min_self_distance` is
+//! over the link pairs the allowed-collision matrix checks, null without such pairs;
+//! `self_collision_pair` is the nearest of them when it is closer than the checker's self margin,
+//! 1 mm). The model is the default: on the built-in iiwa, its fitted hulls. Blank lines and lines
+//! starting with `#` are skipped; a malformed line prints `{"error": "..."}`.
 
 use std::io::{BufRead, Write};
 
 use anyhow::Context;
-use veer::collision::{DEFAULT_MARGIN_M, RobotCollisionModel, Sphere};
+use veer::collision::{ArmChecker, CheckerConfig, DEFAULT_MARGIN_M, Sphere};
 use veer::kinematics::Robot;
 use veer::kinematics::nalgebra::{Isometry3, Point3};
 
@@ -19,7 +23,7 @@ fn main() -> anyhow::Result<()> {
         Some(path) => Robot::from_urdf_file(&path).with_context(|| format!("loading {path}"))?,
         None => Robot::kuka_iiwa(),
     };
-    let model = RobotCollisionModel::from_robot(&robot)?;
+    let checker = ArmChecker::new(robot.clone(), CheckerConfig::default())?;
     let dof = robot.dof();
     let mut poses = vec![Isometry3::identity(); robot.num_links()];
     let mut dists = vec![0.0; robot.num_links()];
@@ -31,7 +35,7 @@ fn main() -> anyhow::Result<()> {
         if t.is_empty() || t.starts_with('#') {
             continue;
         }
-        let json = match query(&robot, &model, dof, t, &mut poses, &mut dists) {
+        let json = match query(&checker, dof, t, &mut poses, &mut dists) {
             Ok(v) => v,
             Err(e) => serde_json::json!({ "error": e.to_string() }),
         };
@@ -41,8 +45,7 @@ fn main() -> anyhow::Result<()> {
 }
 
 fn query(
-    robot: &Robot,
-    model: &RobotCollisionModel,
+    checker: &ArmChecker,
     dof: usize,
     line: &str,
     poses: &mut [Isometry3<f64>],
@@ -61,7 +64,8 @@ fn query(
         dof + 4,
         v.len()
     );
-    robot.fk(&v[..dof], poses)?;
+    let model = checker.model();
+    checker.robot().fk(&v[..dof], poses)?;
     let sphere = Sphere::new(Point3::new(v[dof], v[dof + 1], v[dof + 2]), v[dof + 3]);
     model.link_distances(poses, &sphere, dists)?;
     let mut links = serde_json::Map::new();
@@ -76,10 +80,17 @@ fn query(
         }
     }
     let (closest, min) = best.context("the robot has no collision geometry")?;
+    let self_min = model.min_self_distance(poses, checker.acm())?;
+    let name = |l: usize| model.links()[l].name().to_string();
+    let pair = self_min
+        .filter(|s| s.signed_distance_m < checker.config().self_margin_m)
+        .map(|s| [name(s.link_a), name(s.link_b)]);
     Ok(serde_json::json!({
         "min_signed_distance": min,
         "closest_link": model.links()[closest].name(),
         "links": links,
         "collides": min < DEFAULT_MARGIN_M,
+        "min_self_distance": self_min.map(|s| s.signed_distance_m),
+        "self_collision_pair": pair,
     }))
 }

@@ -296,6 +296,11 @@ impl ArmValidity {
                 margin_m: MARGIN_M,
                 self_collision: false,
                 max_certified_states: max_states,
+                // the geometry the independent check (IiwaChecker) reimplements
+                model: veer_collision::ModelOptions {
+                    geometry: veer_collision::ModelGeometry::Primitives,
+                    ..veer_collision::ModelOptions::default()
+                },
                 ..veer_collision::CheckerConfig::default()
             },
         )
