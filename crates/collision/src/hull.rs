@@ -124,7 +124,7 @@ const INFLATION_M: f64 = 1e-5;
 /// Points whose known lower bound is at least this far (m) also get the support map's bound:
 /// there the planes fall short (by about `d θ²/8` for normals `θ` apart) and the map's
 /// fixed-point steps converge quickly. Nearer, the fitted planes suffice.
-pub const MAP_FROM_M: f64 = 0.05;
+const MAP_FROM_M: f64 = 0.05;
 
 /// Grid points per cube-face edge of a [`SupportMap`].
 const MAP_CELLS: usize = 32;
@@ -605,7 +605,7 @@ impl LinkHull {
 
     /// A lower bound of the hull's signed distance at `p` (link frame, m), given another lower
     /// bound `known` (the link's primitives'; `-inf` if none): the largest of it, the support
-    /// planes' bound and, for points at least [`MAP_FROM_M`] away by `known`, the support map's.
+    /// planes' bound and, for points at least 5 cm away by `known`, the support map's.
     #[inline]
     pub fn lower_bound(&self, p: &Point3<f64>, known: f64) -> f64 {
         self.map_bound(p, known, self.planes_bound(p, known))

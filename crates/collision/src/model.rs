@@ -762,12 +762,26 @@ fn attach_fitted(links: &mut [CollisionLink], geometry: ModelGeometry) -> Result
         }
     };
     let set = HullSet::kuka_iiwa();
+    // the built-in links with their hulls, built once per process (`with_hull` measures how
+    // far the primitives reach beyond the hull, thousands of exact distances)
+    static FITTED: std::sync::OnceLock<Vec<Option<CollisionLink>>> = std::sync::OnceLock::new();
+    let fitted = FITTED.get_or_init(|| {
+        builtin
+            .iter()
+            .map(|b| {
+                set.get(&b.name)
+                    .map(|h| b.clone().with_hull(Arc::new(h.clone())))
+            })
+            .collect()
+    });
     let mut matched = 0;
     for link in links.iter_mut() {
-        let (Some(hull), Some(reference)) = (
-            set.get(&link.name),
-            builtin.iter().find(|b| b.name == link.name),
-        ) else {
+        let Some(k) = builtin.iter().position(|b| b.name == link.name) else {
+            continue;
+        };
+        let (Some(hull), Some(with_hull), reference) =
+            (set.get(&link.name), &fitted[k], &builtin[k])
+        else {
             continue;
         };
         let same = link.shapes.len() == reference.shapes.len()
@@ -780,7 +794,7 @@ fn attach_fitted(links: &mut [CollisionLink], geometry: ModelGeometry) -> Result
             continue;
         }
         *link = match geometry {
-            ModelGeometry::Fitted => link.clone().with_hull(Arc::new(hull.clone())),
+            ModelGeometry::Fitted => with_hull.clone(),
             ModelGeometry::ConvexHulls => {
                 CollisionLink::new(link.name.clone(), vec![hull.shape().clone()])
             }

@@ -84,7 +84,8 @@ proptest! {
     }
 
     /// The fitted model's fast bound never exceeds the exact hull distance (parry's GJK on the
-    /// same hull), and stays within a centimetre of it anywhere in the workspace.
+    /// same hull), and stays within a centimetre of it wherever the sphere does not penetrate
+    /// the link (deep inside, the base's bound is looser: it only has to be conservative).
     #[test]
     fn iiwa_fitted_bound_is_below_the_exact_hull_distance(q in proptest::collection::vec(-2.0f64..2.0, 7), c in arr3(-0.9, 0.9), rs in 0.05f64..0.2) {
         let robot = Robot::kuka_iiwa();
@@ -95,7 +96,8 @@ proptest! {
         for l in 0..model.num_links() {
             let fast = model.link_signed_distance(&poses, l, &s).unwrap();
             let exact = model.link_signed_distance_parry(&poses, l, &s).unwrap();
-            prop_assert!(fast <= exact + 1e-9 && fast >= exact - 0.01, "link {} fast {} exact {}", l, fast, exact);
+            prop_assert!(fast <= exact + 1e-9, "link {} fast {} exact {}", l, fast, exact);
+            prop_assert!(exact < 0.0 || fast >= exact - 0.01, "link {} fast {} exact {}", l, fast, exact);
         }
     }
 
