@@ -51,7 +51,7 @@ enum Command {
         threads: Option<usize>,
         /// A named configuration of the paper's architecture, applied over --config: fixedref,
         /// potential, waypoint, tuned, extended, demo, demo_bc, demo_bc_fixedref,
-        /// demo_bc_fixedref_potential, demo_bcq_fixedref.
+        /// demo_bc_fixedref_potential, demo_bcq_fixedref, demo_bcheavy_fixedref.
         #[arg(long)]
         variant: Option<String>,
     },
