@@ -23,8 +23,8 @@ use veer::experiments::{Algo, RunConfig, TrainOptions, apply_variant, parse_guid
 const DEFAULT_VARIANT: (&str, &str) = (
     "demo_bc_fixedref",
     "the paper's literal configuration reaches the target in 0% of episodes; this one \
-     (50 RRT-tracker demonstrations cloned, one reference path) reached 100% on 2 seeds at \
-     30k steps and 99% at 100k",
+     (50 RRT-tracker demonstrations cloned, one reference path) reached 94%, 100% and 100% \
+     on seeds 0-2 at 100k steps",
 );
 
 /// mimalloc: a training allocates and frees large tensors thousands of times a second.
