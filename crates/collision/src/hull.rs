@@ -237,12 +237,7 @@ impl SupportMap {
     /// with the direction `u` that gave it.
     #[inline]
     fn lower_bound(&self, p: &Point3<f64>) -> (f64, Vector3<f64>) {
-        self.lower_bound_from(p, self.center)
-    }
-
-    /// [`Self::lower_bound`] with the first direction aimed from `from` (a point of the body).
-    #[inline]
-    fn lower_bound_from(&self, p: &Point3<f64>, mut from: Point3<f64>) -> (f64, Vector3<f64>) {
+        let mut from = self.center;
         let mut last: Option<Point3<f64>> = None;
         let mut best = (f64::NEG_INFINITY, Vector3::z());
         for _ in 0..MAP_STEPS {
@@ -369,7 +364,7 @@ impl SplitMix {
 }
 
 /// `n` directions spread evenly over the unit sphere (Fibonacci lattice).
-fn fibonacci_directions(n: usize) -> Vec<Vector3<f64>> {
+pub(crate) fn fibonacci_directions(n: usize) -> Vec<Vector3<f64>> {
     let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
     (0..n)
         .map(|i| {
@@ -526,11 +521,10 @@ impl LinkHull {
             .iter()
             .map(|(p, _)| {
                 let known = primitives_bound(prims, p);
-                let b = known.max(f64::NEG_INFINITY);
                 if known >= MAP_FROM_M {
-                    b.max(map.lower_bound(p).0 - INFLATION_M)
+                    known.max(map.lower_bound(p).0 - INFLATION_M)
                 } else {
-                    b
+                    known
                 }
             })
             .collect();

@@ -263,17 +263,7 @@ impl CollisionShape {
     /// that spacing bounds it over the shape. Sphere: its surface; capsule: its two caps;
     /// cylinder: its two rims; box and convex hull: their vertices (spacing 0).
     pub(crate) fn extreme_points(&self) -> (Vec<Point3<f64>>, f64) {
-        let fib = |n: usize| -> Vec<Vector3<f64>> {
-            let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
-            (0..n)
-                .map(|i| {
-                    let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
-                    let r = (1.0 - z * z).max(0.0).sqrt();
-                    let phi = golden * i as f64;
-                    Vector3::new(r * phi.cos(), r * phi.sin(), z)
-                })
-                .collect()
-        };
+        let fib = crate::hull::fibonacci_directions;
         // Fibonacci points on the unit sphere are within about 3.6 / sqrt(n) of each other.
         let n = 8000;
         let gap = 3.6 / (n as f64).sqrt();

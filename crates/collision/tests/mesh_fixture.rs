@@ -133,6 +133,8 @@ fn primitives_enclose_the_meshes_but_are_centimetres_loose() {
 
 /// Self-collision on the fixture's link pairs with the default checker: no false alarm on a pair
 /// the meshes keep more than 5 mm apart, no miss on a pair they overlap by more than 1 mm.
+/// Returns (false alarms, misses, overlapping pairs) over all pairs, and prints how many
+/// configurations are reported self-colliding against those the meshes overlap in.
 fn self_collision_errors(geometry: ModelGeometry) -> (usize, usize, usize) {
     let f = fixture();
     let config = CheckerConfig {
@@ -146,8 +148,18 @@ fn self_collision_errors(geometry: ModelGeometry) -> (usize, usize, usize) {
     let model = checker.model();
     let mut poses = vec![Isometry3::identity(); checker.robot().num_links()];
     let (mut false_alarms, mut misses, mut overlapping) = (0, 0, 0);
+    let (mut configs_reported, mut configs_over_1mm, mut configs_touching) = (0, 0, 0);
     for c in &f.cases {
         checker.robot().fk(&c.q, &mut poses).unwrap();
+        let mesh_min = c.self_pairs.values().copied().fold(f64::INFINITY, f64::min);
+        configs_over_1mm += usize::from(mesh_min < -0.001);
+        configs_touching += usize::from(mesh_min < 0.0);
+        configs_reported += usize::from(
+            model
+                .self_collision(&poses, checker.acm(), checker.config().self_margin_m)
+                .unwrap()
+                .is_some(),
+        );
         for (pair, mesh) in &c.self_pairs {
             let (a, b) = pair.split_once('|').unwrap();
             let (a, b) = (model.link_index(a).unwrap(), model.link_index(b).unwrap());
@@ -165,6 +177,10 @@ fn self_collision_errors(geometry: ModelGeometry) -> (usize, usize, usize) {
             }
         }
     }
+    println!(
+        "{geometry:?}: {configs_reported} of 400 configurations reported self-colliding; the meshes \
+         overlap by more than 1 mm in {configs_over_1mm}, at all in {configs_touching}"
+    );
     (false_alarms, misses, overlapping)
 }
 
