@@ -18,7 +18,13 @@ use veer::collision::{ArmChecker, CheckerConfig, DEFAULT_MARGIN_M, Sphere};
 use veer::kinematics::Robot;
 use veer::kinematics::nalgebra::{Isometry3, Point3};
 
+mod support;
+
 fn main() -> anyhow::Result<()> {
+    support::quiet_on_broken_pipe(run())
+}
+
+fn run() -> anyhow::Result<()> {
     let robot = match std::env::args().nth(1) {
         Some(path) => Robot::from_urdf_file(&path).with_context(|| format!("loading {path}"))?,
         None => Robot::kuka_iiwa(),

@@ -15,8 +15,11 @@ use clap::Parser;
 use serde_json::{Map, Value, json};
 use veer::kinematics::{Robot, nalgebra::Isometry3};
 
+mod support;
+
 /// Forward kinematics of every link, one JSON line per input configuration.
 #[derive(Parser)]
+#[command(allow_negative_numbers = true)]
 struct Args {
     /// URDF file (default: the built-in KUKA iiwa).
     urdf: Option<std::path::PathBuf>,
@@ -26,6 +29,10 @@ struct Args {
 }
 
 fn main() -> anyhow::Result<()> {
+    support::quiet_on_broken_pipe(run())
+}
+
+fn run() -> anyhow::Result<()> {
     let args = Args::parse();
     let robot = match &args.urdf {
         Some(path) => {

@@ -5,12 +5,16 @@
 //! cargo run --release --example pendulum -- --algo sac --steps 20000 --seed 0
 //! ```
 
+use std::io::Write;
 use std::time::Instant;
 
+use anyhow::Context;
 use clap::{Parser, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use veer::rl::candle::Device;
 use veer::rl::{Callback, Control, Environment, Pendulum, StepInfo, TrainerView, evaluate};
+
+mod support;
 
 /// mimalloc: a training allocates and frees large tensors thousands of times a second.
 #[global_allocator]
@@ -24,6 +28,7 @@ enum Algo {
 
 /// Train SAC or DDPG on Pendulum-v1 and evaluate deterministically over 10 episodes.
 #[derive(Parser, Debug)]
+#[command(allow_negative_numbers = true)]
 struct Args {
     /// The algorithm.
     #[arg(long, value_enum, default_value = "sac")]
@@ -62,7 +67,15 @@ impl Callback for Progress {
 }
 
 fn main() -> anyhow::Result<()> {
+    support::quiet_on_broken_pipe(run())
+}
+
+fn run() -> anyhow::Result<()> {
     let args = Args::parse();
+    let eval_seed = args
+        .seed
+        .checked_add(1_000_000)
+        .context("--seed: at most u64::MAX - 1000000 (evaluation uses seed + 1000000)")?;
     let mut env = Pendulum::new();
     let bar = if args.quiet {
         ProgressBar::hidden()
@@ -89,14 +102,7 @@ fn main() -> anyhow::Result<()> {
             agent.learn(&mut env, args.steps, &mut [&mut progress])?;
             (
                 "sac",
-                evaluate(
-                    &agent,
-                    &mut Pendulum::new(),
-                    10,
-                    1_000_000 + args.seed,
-                    true,
-                    10_000,
-                )?,
+                evaluate(&agent, &mut Pendulum::new(), 10, eval_seed, true, 10_000)?,
             )
         }
         Algo::Ddpg => {
@@ -109,20 +115,14 @@ fn main() -> anyhow::Result<()> {
             agent.learn(&mut env, args.steps, &mut [&mut progress])?;
             (
                 "ddpg",
-                evaluate(
-                    &agent,
-                    &mut Pendulum::new(),
-                    10,
-                    1_000_000 + args.seed,
-                    true,
-                    10_000,
-                )?,
+                evaluate(&agent, &mut Pendulum::new(), 10, eval_seed, true, 10_000)?,
             )
         }
     };
     progress.bar.finish_and_clear();
     let wall_s = t0.elapsed().as_secs_f64();
-    println!(
+    writeln!(
+        std::io::stdout().lock(),
         "{}",
         serde_json::json!({
             "algo": name,
@@ -132,6 +132,6 @@ fn main() -> anyhow::Result<()> {
             "std_return": result.std_return,
             "wall_s": wall_s,
         })
-    );
+    )?;
     Ok(())
 }

@@ -11,6 +11,8 @@
 //! clearance validator; the path is shortcut (seeded) and resampled at 0.05 rad, start and goal
 //! included. An invalid start or goal is reported in the JSON with the colliding links.
 
+use std::io::Write;
+
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use rand::SeedableRng;
@@ -24,8 +26,13 @@ use veer::rrt::{
     ShortcutConfig, StateValidityChecker, resample, shortcut,
 };
 
+mod support;
+
 #[derive(Parser, Debug)]
-#[command(about = "Plan an iiwa joint-space path around static spheres; prints JSON")]
+#[command(
+    about = "Plan an iiwa joint-space path around static spheres; prints JSON",
+    allow_negative_numbers = true
+)]
 struct Args {
     /// Start configuration, 7 comma-separated joint angles (rad).
     #[arg(long, allow_hyphen_values = true)]
@@ -126,6 +133,10 @@ impl Validity {
 }
 
 fn main() -> Result<()> {
+    support::quiet_on_broken_pipe(run())
+}
+
+fn run() -> Result<()> {
     let args = Args::parse();
     let start = floats(&args.start, 7, "--start")?;
     let goal = floats(&args.goal, 7, "--goal")?;
@@ -225,6 +236,6 @@ fn main() -> Result<()> {
         }),
         Err(e) => return Err(e.into()),
     };
-    println!("{}", serde_json::to_string(&out)?);
+    writeln!(std::io::stdout().lock(), "{}", serde_json::to_string(&out)?)?;
     Ok(())
 }

@@ -19,6 +19,8 @@ use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 use veer::env::{ArmEnv, ArmEnvConfig, GuidanceMode, Outcome, ScriptedPolicy};
 
+mod support;
+
 #[derive(Clone, Copy, ValueEnum)]
 enum PolicyArg {
     Zero,
@@ -39,6 +41,7 @@ enum GuidanceArg {
 
 /// Roll out a policy in the paper's obstacle-avoidance scene.
 #[derive(Parser)]
+#[command(allow_negative_numbers = true)]
 struct Args {
     /// Scenario file (TOML or JSON, fields of `ArmEnvConfig`); default the paper preset.
     #[arg(long)]
@@ -61,6 +64,10 @@ struct Args {
 }
 
 fn main() -> anyhow::Result<()> {
+    support::quiet_on_broken_pipe(run())
+}
+
+fn run() -> anyhow::Result<()> {
     let args = Args::parse();
     let mut config = match &args.scenario {
         Some(p) => ArmEnvConfig::from_file(p)?,
@@ -88,7 +95,10 @@ fn main() -> anyhow::Result<()> {
     let (mut successes, mut collisions, mut timeouts, mut total_return) = (0u64, 0u64, 0u64, 0.0);
     let mut action = vec![0.0f32; dof];
     for episode in 0..args.episodes {
-        let seed = args.seed + episode;
+        let seed = args
+            .seed
+            .checked_add(episode)
+            .context("--seed plus --episodes exceeds u64::MAX")?;
         env.reset_episode(Some(seed))?;
         loop {
             match args.policy {

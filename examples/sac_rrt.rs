@@ -12,12 +12,15 @@
 //! folder (config, metrics, checkpoints, model, plots, report.md) under `runs/` and prints where.
 //! `--resume` continues an interrupted run of the same guidance and seed.
 
+use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Parser;
 use veer::env::GuidanceMode;
 use veer::experiments::{Algo, RunConfig, TrainOptions, apply_variant, parse_guidance, train};
+
+mod support;
 
 /// The configuration trained by default with RRT guidance, and why (docs/results.md).
 const DEFAULT_VARIANT: (&str, &str) = (
@@ -33,6 +36,7 @@ static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 /// SAC + RRT on the paper's obstacle-avoidance scene.
 #[derive(Parser, Debug)]
+#[command(allow_negative_numbers = true)]
 struct Args {
     /// Environment steps (the paper: 100000).
     #[arg(long, default_value_t = 100_000)]
@@ -62,25 +66,36 @@ struct Args {
 fn main() -> Result<()> {
     // SAFETY: first thing in main; no thread has been spawned.
     unsafe { veer::experiments::one_thread_per_run() };
+    support::quiet_on_broken_pipe(run())
+}
+
+fn run() -> Result<()> {
     let args = Args::parse();
+    // Unlocked: each line takes the lock for itself, so nothing is held during the training.
+    let mut out = std::io::stdout();
     let guidance = parse_guidance(&args.guidance)?;
     let mut config = RunConfig::paper(Algo::Sac, guidance, args.seed);
     config.total_steps = args.steps;
     let variant = match (&args.variant, args.paper, guidance) {
         (Some(v), _, _) => Some(v.as_str()),
         (None, false, GuidanceMode::Rrt) => {
-            println!(
+            writeln!(
+                out,
                 "configuration: {} ({})",
                 DEFAULT_VARIANT.0, DEFAULT_VARIANT.1
-            );
-            println!("the paper's literal configuration: add --paper");
+            )?;
+            writeln!(out, "the paper's literal configuration: add --paper")?;
             Some(DEFAULT_VARIANT.0)
         }
         _ => None,
     };
     match variant {
         Some(v) => apply_variant(&mut config, v)?,
-        None => println!("configuration: the paper's, guidance {}", args.guidance),
+        None => writeln!(
+            out,
+            "configuration: the paper's, guidance {}",
+            args.guidance
+        )?,
     }
     let s = train(
         config,
@@ -91,22 +106,24 @@ fn main() -> Result<()> {
         },
     )?;
     let e = &s.final_eval;
-    println!(
+    writeln!(
+        out,
         "\n{}: {} steps in {:.1} min ({:.0} steps/s)",
         s.scenario,
         s.total_steps,
         s.wall_s / 60.0,
         s.steps_per_s
-    );
-    println!(
+    )?;
+    writeln!(
+        out,
         "evaluation over {} episodes: success {:.0}%, collision {:.0}%, time-out {:.0}%, mean return {:.0}",
         e.episodes,
         100.0 * e.success_rate,
         100.0 * e.collision_rate,
         100.0 * e.timeout_rate,
         e.mean_return
-    );
-    println!("report: {}", s.run_dir.join("report.md").display());
-    println!("plots:  {}", s.run_dir.join("plots").display());
+    )?;
+    writeln!(out, "report: {}", s.run_dir.join("report.md").display())?;
+    writeln!(out, "plots:  {}", s.run_dir.join("plots").display())?;
     Ok(())
 }

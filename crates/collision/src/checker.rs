@@ -404,13 +404,12 @@ impl ArmChecker {
             .model
             .min_signed_distance_unchecked(&scratch.poses, spheres)
             - self.config.margin_m;
-        if self.config.self_collision {
-            if let Some(s) = self
+        if self.config.self_collision
+            && let Some(s) = self
                 .model
                 .min_self_distance_unchecked(&scratch.poses, &self.acm)?
-            {
-                c = c.min(s.signed_distance_m - self.config.self_margin_m);
-            }
+        {
+            c = c.min(s.signed_distance_m - self.config.self_margin_m);
         }
         Ok(c)
     }

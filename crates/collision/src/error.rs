@@ -23,9 +23,11 @@ pub enum CollisionError {
         /// Index of the link.
         link: usize,
     },
-    /// A sphere has a non-finite centre or a negative or non-finite radius.
+    /// A sphere's centre is not finite or beyond [`crate::MAX_LENGTH_M`] in some coordinate, or its
+    /// radius is negative, not finite or beyond [`crate::MAX_LENGTH_M`].
     #[error(
-        "sphere {index} is invalid (centre {center_m:?}, radius {radius_m}); the radius must be finite and >= 0"
+        "sphere {index} is invalid (centre {center_m:?}, radius {radius_m}): the centre must be finite with each coordinate within {max} m, the radius finite, >= 0 and at most {max} m",
+        max = crate::MAX_LENGTH_M
     )]
     InvalidSphere {
         /// Index of the sphere in the slice given.

@@ -155,7 +155,7 @@ struct SupportMap {
 fn map_direction(f: usize, i: usize, j: usize) -> Vector3<f64> {
     let a = -1.0 + 2.0 * i as f64 / MAP_CELLS as f64;
     let b = -1.0 + 2.0 * j as f64 / MAP_CELLS as f64;
-    let sign = if f % 2 == 0 { 1.0 } else { -1.0 };
+    let sign = if f.is_multiple_of(2) { 1.0 } else { -1.0 };
     match f / 2 {
         0 => Vector3::new(sign, a, b),
         1 => Vector3::new(a, sign, b),

@@ -24,3 +24,6 @@ pub use shape::{CollisionShape, ShapeKind};
 
 pub use parry3d_f64 as parry;
 pub use veer_kinematics;
+/// The bound on lengths, shared with the kinematics crate: sphere centre coordinates and radii,
+/// shape origins and sizes, mesh vertices, m.
+pub use veer_kinematics::MAX_LENGTH_M;

@@ -9,6 +9,7 @@ use veer_kinematics::{Geometry, Lanes, PoseLanes, Robot};
 
 use std::sync::Arc;
 
+use crate::obstacle::bounded;
 use crate::shape::{CollisionShape, bounding_sphere_of_spheres};
 use crate::{CollisionError, HullSet, LinkHull, Result, Sphere, convert, mesh};
 
@@ -262,13 +263,29 @@ pub(crate) fn check_spheres(spheres: &[Sphere]) -> Result<()> {
 }
 
 fn check_dim(link: &str, name: &'static str, v: f64) -> Result<()> {
-    if v.is_finite() && v >= 0.0 {
+    if v > 0.0 && bounded(v) {
         Ok(())
     } else {
         Err(CollisionError::Unsupported {
             link: link.to_string(),
             what: format!("{name} = {v}"),
-            hint: "shape dimensions must be finite and non-negative",
+            hint: "shape dimensions must be positive, finite and at most MAX_LENGTH_M (1000 m)",
+        })
+    }
+}
+
+/// Checks that a point (a shape's origin, a mesh vertex) is finite and within [`MAX_LENGTH_M`]
+/// of the link frame's origin in every coordinate.
+///
+/// [`MAX_LENGTH_M`]: crate::MAX_LENGTH_M
+fn check_point(link: &str, what: impl FnOnce() -> String, p: &Point3<f64>) -> Result<()> {
+    if p.iter().all(|v| bounded(*v)) {
+        Ok(())
+    } else {
+        Err(CollisionError::Unsupported {
+            link: link.to_string(),
+            what: format!("{} at {:?}", what(), [p.x, p.y, p.z]),
+            hint: "coordinates must be finite and within MAX_LENGTH_M (1000 m)",
         })
     }
 }
@@ -280,9 +297,21 @@ impl RobotCollisionModel {
     }
 
     /// Builds the model from the robot's URDF `<collision>` elements.
+    ///
+    /// Every shape must have an origin whose coordinates are finite and within
+    /// [`crate::MAX_LENGTH_M`], and primitive dimensions that are positive, finite and at most
+    /// [`crate::MAX_LENGTH_M`]; so must every (scaled) vertex of a mesh. Otherwise the result
+    /// is [`CollisionError::Unsupported`] naming the link.
     pub fn from_robot_with(robot: &Robot, options: &ModelOptions) -> Result<Self> {
         let mut links = Vec::with_capacity(robot.num_links());
         for link in robot.links() {
+            for s in &link.collisions {
+                check_point(
+                    &link.name,
+                    || "a collision origin".into(),
+                    &Point3::from(s.link_from_shape.translation.vector),
+                )?;
+            }
             let mut shapes = Vec::new();
             let mut used = vec![false; link.collisions.len()];
             if options.merge_capsules {
@@ -332,6 +361,13 @@ impl RobotCollisionModel {
                             .into_iter()
                             .map(|p| Point3::from(p.coords.component_mul(scale)))
                             .collect();
+                        for v in &verts {
+                            check_point(
+                                &link.name,
+                                || format!("a vertex of mesh `{filename}`"),
+                                v,
+                            )?;
+                        }
                         CollisionShape::convex_hull(iso, &verts).ok_or_else(|| {
                             CollisionError::Unsupported {
                                 link: link.name.clone(),
@@ -729,15 +765,15 @@ impl RobotCollisionModel {
                     PARRY_PREDICTION_M,
                 )
                 .map_err(|_| CollisionError::ParryUnsupported)?;
-                if let Some(c) = c {
-                    if best.is_none_or(|b| c.dist < b.signed_distance_m) {
-                        best = Some(LinkDistance {
-                            link: l,
-                            signed_distance_m: c.dist,
-                            point_on_link_m: convert::point_from_vec(c.point1),
-                            point_on_sphere_m: convert::point_from_vec(c.point2),
-                        });
-                    }
+                if let Some(c) = c
+                    && best.is_none_or(|b| c.dist < b.signed_distance_m)
+                {
+                    best = Some(LinkDistance {
+                        link: l,
+                        signed_distance_m: c.dist,
+                        point_on_link_m: convert::point_from_vec(c.point1),
+                        point_on_sphere_m: convert::point_from_vec(c.point2),
+                    });
                 }
             }
         }

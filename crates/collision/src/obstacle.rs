@@ -3,35 +3,55 @@
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
-use crate::{CollisionError, Result};
+use crate::{CollisionError, MAX_LENGTH_M, Result};
+
+/// Whether `v` is a length this crate accepts: finite and within [`MAX_LENGTH_M`] in magnitude.
+pub(crate) fn bounded(v: f64) -> bool {
+    v.abs() <= MAX_LENGTH_M
+}
 
 /// A ball in the world frame: the obstacle at one instant.
+///
+/// Valid spheres (see [`Sphere::validate`]) have a finite centre with every coordinate within
+/// [`MAX_LENGTH_M`] (1 km) and a radius in `[0, MAX_LENGTH_M]`: far enough for any workspace,
+/// and near enough that no distance computation overflows. The checked queries validate every
+/// sphere they are given; the `_unchecked` ones assume it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Sphere {
-    /// Centre, world frame, m.
+    /// Centre, world frame, m (each coordinate within [`MAX_LENGTH_M`]).
     pub center_m: Point3<f64>,
-    /// Radius, m (finite, >= 0).
+    /// Radius, m (finite, in `[0, MAX_LENGTH_M]`).
     pub radius_m: f64,
 }
 
 impl Sphere {
-    /// A sphere of `radius_m` at `center_m`.
+    /// A sphere of `radius_m` at `center_m`, unchecked (see [`Sphere::try_new`]).
     pub fn new(center_m: Point3<f64>, radius_m: f64) -> Self {
         Self { center_m, radius_m }
     }
 
-    /// Checks that the centre is finite and the radius finite and non-negative.
+    /// A sphere of `radius_m` at `center_m`, or [`CollisionError::InvalidSphere`] when it is not
+    /// valid ([`Sphere::validate`]): the constructor for spheres read from user input.
+    pub fn try_new(center_m: Point3<f64>, radius_m: f64) -> Result<Self> {
+        let s = Self::new(center_m, radius_m);
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Checks that the centre is finite with coordinates within [`MAX_LENGTH_M`], and the radius
+    /// finite, non-negative and at most [`MAX_LENGTH_M`].
     pub fn validate(&self) -> Result<()> {
         self.check(0)
     }
 
     pub(crate) fn check(&self, index: usize) -> Result<()> {
         let c = &self.center_m;
-        if c.x.is_finite()
-            && c.y.is_finite()
-            && c.z.is_finite()
-            && self.radius_m.is_finite()
+        // `bounded` is false for NaN and the infinities.
+        if bounded(c.x)
+            && bounded(c.y)
+            && bounded(c.z)
+            && bounded(self.radius_m)
             && self.radius_m >= 0.0
         {
             Ok(())
@@ -83,18 +103,19 @@ pub struct BackAndForth {
 }
 
 impl BackAndForth {
-    /// Checks the parameters (finite, speed >= 0).
+    /// Checks the parameters: end points finite with coordinates within [`MAX_LENGTH_M`], speed
+    /// finite and >= 0, phase finite.
     pub fn validate(&self) -> Result<()> {
-        let finite = self
+        if let Some(&value) = self
             .start_m
             .iter()
             .chain(self.end_m.iter())
-            .all(|v| v.is_finite());
-        if !finite {
+            .find(|v| !bounded(**v))
+        {
             return Err(CollisionError::InvalidParameter {
                 name: "start_m/end_m",
-                value: f64::NAN,
-                reason: "segment end points must be finite",
+                value,
+                reason: "segment end points must be finite, each coordinate within MAX_LENGTH_M (1000 m)",
             });
         }
         if !(self.speed_mps.is_finite() && self.speed_mps >= 0.0) {
@@ -206,6 +227,24 @@ pub enum Motion {
     BackAndForth(BackAndForth),
 }
 
+impl Motion {
+    /// Checks the parameters: a static centre finite with coordinates within [`MAX_LENGTH_M`],
+    /// a [`BackAndForth`] by [`BackAndForth::validate`].
+    pub fn validate(&self) -> Result<()> {
+        match self {
+            Motion::Static { center_m } => match center_m.iter().find(|v| !bounded(**v)) {
+                Some(&value) => Err(CollisionError::InvalidParameter {
+                    name: "center_m",
+                    value,
+                    reason: "must be finite, each coordinate within MAX_LENGTH_M (1000 m)",
+                }),
+                None => Ok(()),
+            },
+            Motion::BackAndForth(m) => m.validate(),
+        }
+    }
+}
+
 impl ObstacleMotion for Motion {
     fn position_at(&self, t_s: f64) -> Point3<f64> {
         match self {
@@ -264,6 +303,19 @@ impl<M: ObstacleMotion> SphereObstacle<M> {
 }
 
 impl SphereObstacle<Motion> {
+    /// Checks the radius (finite, in `[0, MAX_LENGTH_M]`) and the motion ([`Motion::validate`]),
+    /// so that every [`Self::sphere_at`] is a valid [`Sphere`].
+    pub fn validate(&self) -> Result<()> {
+        if !(bounded(self.radius_m) && self.radius_m >= 0.0) {
+            return Err(CollisionError::InvalidParameter {
+                name: "radius_m",
+                value: self.radius_m,
+                reason: "must be finite, >= 0 and at most MAX_LENGTH_M (1000 m)",
+            });
+        }
+        self.motion.validate()
+    }
+
     /// An obstacle moving back and forth along `start_m`–`end_m`.
     pub fn back_and_forth(
         radius_m: f64,

@@ -309,12 +309,11 @@ impl RobotCollisionModel {
             }
         }
         best -= la.hull_excess_m() + lb.hull_excess_m();
-        if best < refine_below.min(stop_below) {
-            if let (Some(ha), Some(hb)) = (la.hull(), lb.hull()) {
-                let exact =
-                    shape_shape_signed_distance(ha.shape(), &poses[a], hb.shape(), &poses[b])?;
-                best = best.max(exact);
-            }
+        if best < refine_below.min(stop_below)
+            && let (Some(ha), Some(hb)) = (la.hull(), lb.hull())
+        {
+            let exact = shape_shape_signed_distance(ha.shape(), &poses[a], hb.shape(), &poses[b])?;
+            best = best.max(exact);
         }
         Ok(best)
     }

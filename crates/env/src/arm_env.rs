@@ -6,13 +6,13 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 use veer_collision::{BackAndForth, ObstacleMotion, RobotCollisionModel, Sphere};
-use veer_kinematics::Robot;
+use veer_kinematics::{IkConfig, KinematicsError, Robot};
 use veer_rl::{BoxSpace, Environment, InfoMap, Step};
 use veer_rrt::JointSpace;
 
 use crate::config::{
-    ArmEnvConfig, GuidanceMode, ObservationMode, PlanObstacles, PositionShaping, ReferenceKind,
-    ReferenceTarget, RobotSource,
+    ArmEnvConfig, GuidanceMode, ObservationMode, ObstacleConfig, PlanObstacles, PositionShaping,
+    ReferenceKind, ReferenceTarget, RobotSource,
 };
 use crate::error::{EnvError, Result};
 use crate::guidance::{Planning, Reference, swept_spheres};
@@ -27,6 +27,15 @@ const STREAM_ACTION_NOISE: u64 = 2;
 const STREAM_EXPLORATION: u64 = 3;
 const STREAM_PLANNER: u64 = 4;
 const STREAM_EPISODES: u64 = 5;
+
+/// Seed of the reachability check's own IK restarts in [`ArmEnv::new`] (its generator is local:
+/// the env's streams are untouched).
+const REACH_CHECK_SEED: u64 = 0x7265_6163_6863_6b31;
+/// Spacing of the positions at which a sphere with a random phase is checked along its segment
+/// against the start configuration, m.
+const SWEEP_CHECK_STEP_M: f64 = 1e-3;
+/// Most joints of a robot in residual mode (the tracker's command is a stack array).
+const MAX_RESIDUAL_DOF: usize = 16;
 
 /// How an episode ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -151,6 +160,29 @@ impl ArmEnv {
     }
 
     /// Builds the environment; call [`ArmEnv::reset`] before stepping.
+    ///
+    /// Beyond [`ArmEnvConfig::validate`], checks what needs the robot, without drawing from the
+    /// env's random streams or changing anything an episode computes:
+    ///
+    /// - `start_q_rad` has one entry per joint, within the limits
+    ///   ([`EnvError::InvalidConfig`], [`EnvError::Kinematics`]);
+    /// - it is not in collision (signed distance below `collision_margin_m`) at `t = 0` in every
+    ///   episode with some obstacle: one whose position at reset never varies (a degenerate
+    ///   segment, or `randomize_phase = false`), or one that covers the start wherever on its
+    ///   segment the random phase puts it ([`EnvError::StartInCollision`]);
+    /// - with guidance, the planner can start from it in some episode: it is farther than
+    ///   `collision_margin_m + guidance.clearance_m` from the swept segments (joint-space plans
+    ///   against `swept` obstacles) or from every obstacle that is there at `t = 0` in every
+    ///   episode (snapshot and space-time plans) ([`EnvError::PlanStartBlocked`]);
+    /// - `target_m` is within reach: inverse kinematics from `start_q_rad` (`guidance.ik`,
+    ///   `guidance.ik_attempts` starts, a fixed seed of its own) brings the end effector within
+    ///   `guidance.ik.tolerance_m` when guidance plans, within `success_radius_m` otherwise
+    ///   ([`EnvError::TargetUnreachable`]: without it every plan fails, or success is
+    ///   impossible);
+    /// - residual guidance has at most 16 joints to track ([`EnvError::InvalidConfig`]).
+    ///
+    /// Episodes in which a random phase puts a sphere on the start collide on their first step
+    /// and count as collisions; episodes whose plan fails run unguided (`plan_ok = 0`).
     pub fn new(config: ArmEnvConfig) -> Result<ArmEnv> {
         config.validate()?;
         let robot = match &config.robot {
@@ -172,7 +204,17 @@ impl ArmEnv {
             });
         }
         robot.check_limits(&config.start_q_rad)?;
+        if config.guidance.mode == GuidanceMode::Residual && dof > MAX_RESIDUAL_DOF {
+            return Err(EnvError::InvalidConfig {
+                field: "guidance.mode",
+                reason: format!(
+                    "residual guidance supports at most {MAX_RESIDUAL_DOF} joints, the robot has {dof}"
+                ),
+            });
+        }
         let model = RobotCollisionModel::from_robot(&robot)?;
+        check_start(&config, &robot, &model)?;
+        check_reach(&config, &robot, ee_link)?;
         let lower = robot.lower_limits();
         let upper = robot.upper_limits();
         let bounded = |v: &[f64], d: f64| {
@@ -628,7 +670,7 @@ impl ArmEnv {
         let dt = c.dt_s;
         // Eq. 3: a_hat = clip(a, -1, 1) * scale + N(0, std), then to rad/s.
         let residual = c.guidance.mode == GuidanceMode::Residual && self.reference.is_some();
-        let mut track = [0.0f64; 16];
+        let mut track = [0.0f64; MAX_RESIDUAL_DOF];
         if residual && dof <= track.len() {
             self.tracking_velocity(&mut track[..dof]);
         }
@@ -785,6 +827,155 @@ impl ArmEnv {
             self.reference = Some(r);
         }
     }
+}
+
+/// The obstacle's motion in an episode without a random phase (as `reset_episode` builds it
+/// when the common phase is 0).
+fn motion(o: &ObstacleConfig) -> BackAndForth {
+    BackAndForth {
+        start_m: Point3::from(o.start_m),
+        end_m: Point3::from(o.end_m),
+        speed_mps: o.speed_mps,
+        phase: o.phase.rem_euclid(1.0),
+    }
+}
+
+/// When the arm at `poses` is `blocked` by obstacle `o` at `t = 0` in every episode, the
+/// arm-to-sphere signed distance (with a random phase, the largest over the sphere's possible
+/// positions); `None` when some episode starts clear. `blocked` must hold for every distance
+/// below one it holds for.
+///
+/// Without a random phase (or on a degenerate segment) the sphere is at one place at every
+/// reset. With one, it can be anywhere on its segment; the distance is 1-Lipschitz in the
+/// sphere's centre, so positions `h` apart that are blocked even `h / 2` farther away prove the
+/// whole segment blocked.
+fn blocked_every_episode(
+    model: &RobotCollisionModel,
+    poses: &[Isometry3<f64>],
+    o: &ObstacleConfig,
+    randomize_phase: bool,
+    blocked: impl Fn(f64) -> bool,
+) -> Option<f64> {
+    let m = motion(o);
+    let len = (m.end_m - m.start_m).norm();
+    let distance =
+        |c: Point3<f64>| model.min_signed_distance_unchecked(poses, &[Sphere::new(c, o.radius_m)]);
+    if !randomize_phase || len == 0.0 {
+        let d = distance(m.position_at(0.0));
+        return blocked(d).then_some(d);
+    }
+    let n = (len / SWEEP_CHECK_STEP_M).ceil().max(1.0) as usize;
+    let half = 0.5 * len / n as f64;
+    let mut largest = f64::NEG_INFINITY;
+    for i in 0..=n {
+        let d = distance(m.start_m + (m.end_m - m.start_m) * (i as f64 / n as f64));
+        if !blocked(d + half) {
+            return None;
+        }
+        largest = largest.max(d);
+    }
+    Some(largest)
+}
+
+/// [`ArmEnv::new`]'s check of the start configuration against the obstacles.
+fn check_start(config: &ArmEnvConfig, robot: &Robot, model: &RobotCollisionModel) -> Result<()> {
+    let mut poses = vec![Isometry3::identity(); robot.num_links()];
+    robot.fk_unchecked(&config.start_q_rad, &mut poses);
+    let margin = config.collision_margin_m;
+    let randomize = config.randomize_phase;
+    for (i, o) in config.obstacles.iter().enumerate() {
+        // The step's rule (eq. 11).
+        if let Some(d) = blocked_every_episode(model, &poses, o, randomize, |d| d < margin) {
+            return Err(EnvError::StartInCollision {
+                obstacle: i,
+                distance_m: d,
+                margin_m: margin,
+            });
+        }
+    }
+    let g = &config.guidance;
+    if g.mode == GuidanceMode::None {
+        return Ok(());
+    }
+    // The planner's validity rule (`Planning::valid`), against what `ArmEnv::plan` avoids.
+    let threshold = margin + g.clearance_m;
+    let kind = match g.mode {
+        GuidanceMode::SpaceTime => ReferenceKind::SpaceTime,
+        GuidanceMode::Residual => g.residual_reference,
+        _ => ReferenceKind::Rrt,
+    };
+    let swept = kind == ReferenceKind::Rrt
+        && g.mode != GuidanceMode::Replan
+        && g.plan_obstacles == PlanObstacles::Swept;
+    if swept {
+        let mut spheres = Vec::new();
+        for o in &config.obstacles {
+            swept_spheres(o.radius_m, &motion(o), &mut spheres);
+        }
+        let d = model.min_signed_distance_unchecked(&poses, &spheres);
+        if d <= threshold {
+            return Err(EnvError::PlanStartBlocked {
+                what: "the swept obstacle segments".into(),
+                distance_m: d,
+                threshold_m: threshold,
+            });
+        }
+        return Ok(());
+    }
+    for (i, o) in config.obstacles.iter().enumerate() {
+        if let Some(d) = blocked_every_episode(model, &poses, o, randomize, |d| d <= threshold) {
+            return Err(EnvError::PlanStartBlocked {
+                what: format!("obstacles[{i}] at t = 0"),
+                distance_m: d,
+                threshold_m: threshold,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// [`ArmEnv::new`]'s check that the (fixed) target is within reach: IK from the start, then
+/// from random configurations, as `Planning::goal_configuration` tries, but kinematic only and
+/// on a generator of its own.
+fn check_reach(config: &ArmEnvConfig, robot: &Robot, ee_link: usize) -> Result<()> {
+    let g = &config.guidance;
+    let (field, required_m) = if g.mode == GuidanceMode::None {
+        ("success_radius_m", config.success_radius_m)
+    } else {
+        ("guidance.ik.tolerance_m", g.ik.tolerance_m)
+    };
+    let ik = IkConfig {
+        tolerance_m: required_m,
+        ..g.ik.clone()
+    };
+    let target = Point3::from(config.target_m);
+    let mut rng = ChaCha8Rng::seed_from_u64(REACH_CHECK_SEED);
+    let mut init = config.start_q_rad.clone();
+    let (mut best_error_m, mut attempts) = (f64::INFINITY, 0);
+    for attempt in 0..g.ik_attempts.max(1) {
+        if attempt > 0 {
+            init = robot.sample_q(&mut rng);
+        }
+        match robot.ik_position(ee_link, &target, &init, &ik, &mut rng) {
+            Ok(_) => return Ok(()),
+            Err(KinematicsError::IkNotConverged {
+                best_error_m: e,
+                attempts: a,
+                ..
+            }) => {
+                best_error_m = best_error_m.min(e);
+                attempts += a;
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
+    Err(EnvError::TargetUnreachable {
+        target_m: config.target_m,
+        best_error_m,
+        required_m,
+        field,
+        attempts,
+    })
 }
 
 fn obs_space_dim(dof: usize, n_obs: usize, mode: ObservationMode) -> usize {

@@ -26,16 +26,18 @@ pub enum RobotSource {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObstacleConfig {
-    /// Radius, m.
+    /// Radius, m, in `(0, 10]`; at least a 5000th of the segment's length (the planner covers
+    /// the segment with spheres spaced radius / 2, at most 10,000 of them).
     pub radius_m: f64,
-    /// Segment start, world frame, m.
+    /// Segment start, world frame, m; each coordinate in `[-10, 10]` (the observation space's bounds).
     pub start_m: [f64; 3],
-    /// Segment end, world frame, m.
+    /// Segment end, world frame, m; each coordinate in `[-10, 10]`.
     pub end_m: [f64; 3],
-    /// Speed along the segment, m/s.
+    /// Speed along the segment, m/s, in `[0, 10]` (the extended observation's velocity bounds).
     pub speed_mps: f64,
     /// Phase at `t = 0` as a fraction of the period in `[0, 1)` (0: at `start_m` heading to
-    /// `end_m`), before the common random phase drawn at reset is added.
+    /// `end_m`), before the common random phase drawn at reset is added. With speed 0 the
+    /// sphere stands still at that point of its segment (at a random one with `randomize_phase`).
     #[serde(default)]
     pub phase: f64,
 }
@@ -44,13 +46,13 @@ pub struct ObstacleConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ActionConfig {
-    /// Factor on the clipped action (eq. 3: 0.5). Default 0.5.
+    /// Factor on the clipped action (eq. 3: 0.5), in `[0, 10]`. Default 0.5.
     pub scale: f64,
     /// Standard deviation of the Gaussian added to the scaled action (eq. 3: 0.1); 0 turns it off.
-    /// Default 0.1.
+    /// In `[0, 10]`. Default 0.1.
     pub noise_std: f64,
     /// Joint velocity per unit of `a_hat`, rad/s (the paper's action is a velocity command; 1 means
-    /// `a_hat` is in rad/s). Default 1.0.
+    /// `a_hat` is in rad/s), in `(0, 10]`. Default 1.0.
     pub radps_per_unit: f64,
 }
 
@@ -92,39 +94,41 @@ pub enum PositionShaping {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RewardConfig {
-    /// Eq. 5: weight of `exp(-decay D)`. Default 200.
+    /// Eq. 5: weight of `exp(-decay D)`, in `[0, 1e9]`. Default 200.
     pub position_weight: f64,
-    /// Eq. 5: decay rate, 1/m. Default 10.
+    /// Eq. 5: decay rate, 1/m, in `[0, 1000]`. Default 10.
     pub position_decay_per_m: f64,
-    /// Eq. 5: numerator of the near term `k / D`, m. Default 25.
+    /// Eq. 5: numerator of the near term `k / D`, m, in `[0, 1e9]`. Default 25.
     pub near_numerator_m: f64,
-    /// Eq. 5: the near term applies when `D <= near_radius_m`. Default 0.2.
+    /// Eq. 5: the near term applies when `D <= near_radius_m`, m, in `[0, 10]`. Default 0.2.
     pub near_radius_m: f64,
-    /// Eq. 5: `D` is floored at this value in `k / D`, m. Default 1e-3.
+    /// Eq. 5: `D` is floored at this value in `k / D`, m, in `[1e-6, 10]`. Default 1e-3.
     pub min_distance_m: f64,
     /// How eq. 5 enters the reward. Default none (paid every step).
     pub position_shaping: PositionShaping,
-    /// The discount of potential-based shaping (the learner's gamma). Default 0.99.
+    /// The discount of potential-based shaping (the learner's gamma), in `[0, 1]`. Default 0.99.
     pub shaping_gamma: f64,
-    /// Eq. 6: weight of the clipped projection. Default 2.
+    /// Eq. 6: weight of the clipped projection, in `[0, 1e9]`. Default 2.
     pub direction_weight: f64,
-    /// Eq. 6: clip bound of `(p_target - p_ee) . n`, m. Default 2.
+    /// Eq. 6: clip bound of `(p_target - p_ee) . n`, m, in `[0, 10]`. Default 2.
     pub direction_clip_m: f64,
-    /// Eq. 7: divisor of `-sum 1 / (1 + max(d_i, 0))`. Default 50.
+    /// Eq. 7: divisor of `-sum 1 / (1 + max(d_i, 0))`, in `[1e-6, 1e9]`. Default 50.
     pub obstacle_divisor: f64,
-    /// Eq. 8: weight of `-|a_hat|`. Default 1.
+    /// Eq. 8: weight of `-|a_hat|`, in `[0, 1e9]`. Default 1.
     pub smoothness_weight: f64,
     /// Eq. 8: the norm of `a_hat`. Default L1.
     pub smoothness_norm: SmoothnessNorm,
-    /// Eq. 9: divisor of `-||q||`. Default 100.
+    /// Eq. 9: divisor of `-||q||`, in `[1e-6, 1e9]`. Default 100.
     pub posture_divisor: f64,
-    /// Eq. 10: standard deviation of the exploration reward; 0 turns it off. Default 0.1.
+    /// Eq. 10: standard deviation of the exploration reward, in `[0, 1e9]`; 0 turns it off.
+    /// Default 0.1.
     pub exploration_std: f64,
-    /// Added on the step that collides (eq. 11; the episode terminates). Default -1000.
+    /// Added on the step that collides (eq. 11; the episode terminates), in `[-1e9, 0]`.
+    /// Default -1000.
     pub collision_penalty: f64,
-    /// Added on the step that succeeds (the episode terminates). Default 40,000: more than the
-    /// about 324 / (1 - 0.99) = 32,400 that hovering just outside the success radius earns, so
-    /// arriving pays more than hovering (see docs/environment.md).
+    /// Added on the step that succeeds (the episode terminates), in `[0, 1e9]`. Default 40,000:
+    /// more than the about 324 / (1 - 0.99) = 32,400 that hovering just outside the success
+    /// radius earns, so arriving pays more than hovering (see docs/environment.md).
     pub success_bonus: f64,
 }
 
@@ -228,21 +232,27 @@ pub struct GuidanceConfig {
     pub mode: GuidanceMode,
     /// What joint-space planning avoids. Default swept.
     pub plan_obstacles: PlanObstacles,
-    /// Extra clearance the plan keeps beyond the collision margin, m. Default 0.02.
+    /// Extra clearance the plan keeps beyond the collision margin, m, in `[0, 10]`. Default 0.02.
     pub clearance_m: f64,
-    /// Joint speed of the time-parameterised reference, rad/s (below the agent's 0.5). Default 0.35.
+    /// Joint speed of the time-parameterised reference, rad/s (below the agent's 0.5), in
+    /// `[1e-3, 100]`. Default 0.35.
     pub reference_speed_radps: f64,
     /// RRT-Connect settings (range in rad). Default range 0.5, 10,000 iterations and, in effect, no
     /// wall-time budget (1e9 s; JSON has no infinity): a budget in seconds would make a seeded run
-    /// depend on how busy the machine is.
+    /// depend on how busy the machine is. Ranges: `range` in `[1e-4, 100]` rad, `goal_bias` in
+    /// `[0, 1]`, `max_iterations` in `[1, 1,000,000]` (each may add a tree vertex), `max_time_s`
+    /// finite in `(0, 1e9]`.
     pub planner: PlannerConfig,
-    /// Random shortcut attempts on the found path. Default 100.
+    /// Random shortcut attempts on the found path, in `[0, 100,000]`. Default 100.
     pub shortcut_attempts: usize,
-    /// Joint-space resolution of edge checks, rad (max-norm). Default 0.02.
+    /// Joint-space resolution of edge checks, rad (max-norm), in `[1e-5, 10]`. Default 0.02.
     pub edge_resolution_rad: f64,
-    /// Inverse kinematics of the goal configuration.
+    /// Inverse kinematics of the goal configuration. Ranges: `tolerance_m` in `(0, 10]`,
+    /// `tolerance_rad` in `(0, pi]`, `max_iterations` in `[1, 100,000]`, `restarts` in
+    /// `[0, 100,000]`, `damping` in `(0, 1000]`, `max_step` in `(0, 100]`,
+    /// `orientation_weight_m_per_rad` in `[0, 100]`.
     pub ik: IkConfig,
-    /// Collision-free IK goals tried before giving up. Default 20.
+    /// Collision-free IK goals tried before giving up, in `[1, 10,000]`. Default 20.
     pub ik_attempts: usize,
     /// Seed of the planner (IK goal, RRT, shortcuts) at every reset; `None` seeds it from the
     /// episode's seed, so every episode draws its own path. With a seed and swept obstacles the
@@ -251,22 +261,25 @@ pub struct GuidanceConfig {
     pub plan_seed: Option<u64>,
     /// Which point of the reference the reward aims at. Default timed.
     pub reference_target: ReferenceTarget,
-    /// `Waypoint`: least end-effector distance between consecutive waypoints, m. Default 0.15.
+    /// `Waypoint`: least end-effector distance between consecutive waypoints, m, in `(0, 10]`.
+    /// Default 0.15.
     pub waypoint_spacing_m: f64,
-    /// `Waypoint`: the next waypoint is taken when the end effector is this close, m. Default 0.1.
+    /// `Waypoint`: the next waypoint is taken when the end effector is this close, m, in
+    /// `[0, 10]`. Default 0.1.
     pub waypoint_tolerance_m: f64,
-    /// Latest arrival of a space-time plan, s after its start. Default 6.
+    /// Latest arrival of a space-time plan, s after its start, in `(0, 3600]`. Default 6.
     pub spacetime_horizon_s: f64,
-    /// `Replan`: how far ahead the reference is checked against the moving obstacles, s. Default 0.5.
+    /// `Replan`: how far ahead the reference is checked against the moving obstacles, s, in
+    /// `[0, 3600]`. Default 0.5.
     pub replan_lookahead_s: f64,
-    /// `Replan`: most re-plans per episode. Default 4.
+    /// `Replan`: most re-plans per episode, in `[0, 100,000]`. Default 4.
     pub replan_max: usize,
     /// `Residual`: the reference the feed-forward tracker follows. Default space-time.
     pub residual_reference: ReferenceKind,
     /// `Residual`: joint velocity per unit of `a_hat` added to the tracker, as a fraction of
-    /// `action.radps_per_unit`. Default 0.5.
+    /// `action.radps_per_unit`, in `[0, 10]`. Default 0.5.
     pub residual_scale: f64,
-    /// Proportional gain of the tracker on the position error, 1/s. Default 4.
+    /// Proportional gain of the tracker on the position error, 1/s, in `[0, 10,000]`. Default 4.
     pub tracking_gain_per_s: f64,
 }
 
@@ -309,25 +322,31 @@ pub struct ArmEnvConfig {
     pub robot: RobotSource,
     /// The end-effector link; default the robot's last link (`lbr_iiwa_link_7` for the iiwa).
     pub ee_link: Option<String>,
-    /// Start configuration, rad, movable-joint order. Default all zeros (the iiwa upright).
+    /// Start configuration, rad, movable-joint order: one finite value per joint, within the
+    /// joint limits, and clear of the obstacles (see [`crate::ArmEnv::new`]). Default all zeros
+    /// (the iiwa upright).
     pub start_q_rad: Vec<f64>,
-    /// The fixed target of the end effector, world frame, m. Default (0.5, 0, 0.4).
+    /// The fixed target of the end effector, world frame, m: each coordinate in `[-10, 10]`, and
+    /// within the arm's reach (see [`crate::ArmEnv::new`]). Default (0.5, 0, 0.4).
     pub target_m: [f64; 3],
-    /// The moving spheres.
+    /// The moving spheres, at most 64.
     pub obstacles: Vec<ObstacleConfig>,
     /// Draw a common phase in `[0, 1)` for all obstacles at every reset (seeded). Default true.
     pub randomize_phase: bool,
-    /// Control period, s. Default 1/24 (PyBullet's 10 x 1/240 s).
+    /// Control period, s, in `[1e-4, 1]`. Default 1/24 (PyBullet's 10 x 1/240 s).
     pub dt_s: f64,
-    /// Episode length in control steps (`t_max = max_steps * dt_s`); reaching it truncates. Default 200.
+    /// Episode length in control steps (`t_max = max_steps * dt_s`), in `[1, 100,000]` (the
+    /// guidance's reference holds one configuration per step); reaching it truncates. Default 200.
     pub max_steps: usize,
     /// Eq. 3.
     pub action: ActionConfig,
     /// Eqs. 4–10 and terminal rewards.
     pub reward: RewardConfig,
-    /// Eq. 11: collision when the arm-to-sphere surface distance is below this, m. Default 0.01.
+    /// Eq. 11: collision when the arm-to-sphere surface distance is below this, m, in `[0, 10]`.
+    /// Default 0.01.
     pub collision_margin_m: f64,
-    /// Success when the end effector is within this distance of the target, m. Default 0.1.
+    /// Success when the end effector is within this distance of the target, m, in `(0, 10]`.
+    /// Default 0.1.
     pub success_radius_m: f64,
     /// What the observation holds. Default paper.
     pub observation: ObservationMode,
@@ -402,83 +421,380 @@ impl ArmEnvConfig {
         Ok(config)
     }
 
-    /// Checks every numeric field.
+    /// Checks every numeric field, nested ones included: finite and within the range its doc
+    /// gives. The error names the field as a scenario file spells it (`reward.success_bonus`,
+    /// `guidance.planner.max_iterations`; for an obstacle, `obstacles.radius_m` with the index
+    /// in the reason). Sizes that allocate or loop (`max_steps`, the number of obstacles, the
+    /// planner's and IK's iteration limits) are bounded so that no value can exhaust memory.
+    ///
+    /// Checks that need the robot (the start configuration's length, limits and clearance, the
+    /// target's reach) are made by [`crate::ArmEnv::new`].
     pub fn validate(&self) -> Result<()> {
-        let bad = |field: &'static str, reason: &str| {
-            Err(EnvError::InvalidConfig {
-                field,
-                reason: reason.into(),
-            })
-        };
-        let pos = |v: f64| v.is_finite() && v > 0.0;
-        let nonneg = |v: f64| v.is_finite() && v >= 0.0;
-        if !pos(self.dt_s) {
-            return bad("dt_s", "must be finite and > 0");
-        }
-        if self.max_steps == 0 {
-            return bad("max_steps", "must be >= 1");
-        }
-        if self.target_m.iter().any(|v| !v.is_finite()) {
-            return bad("target_m", "must be finite");
-        }
-        if self.start_q_rad.iter().any(|v| !v.is_finite()) {
-            return bad("start_q_rad", "must be finite");
-        }
-        for o in &self.obstacles {
-            if !pos(o.radius_m) || !nonneg(o.speed_mps) || !o.phase.is_finite() {
-                return bad("obstacles", "radius must be > 0, speed >= 0, phase finite");
-            }
-            if o.start_m.iter().chain(&o.end_m).any(|v| !v.is_finite()) {
-                return bad("obstacles", "segment end points must be finite");
-            }
-        }
-        if !nonneg(self.action.scale)
-            || !nonneg(self.action.noise_std)
-            || !pos(self.action.radps_per_unit)
-        {
-            return bad(
-                "action",
-                "scale and noise_std must be >= 0, radps_per_unit > 0",
-            );
-        }
-        if !nonneg(self.collision_margin_m) || !pos(self.success_radius_m) {
-            return bad("collision_margin_m/success_radius_m", "must be >= 0 / > 0");
-        }
+        // The extent of the scene: positions within +-SCENE_M (the observation space's bounds on
+        // the obstacle centres and, in the extended observation, the target), lengths up to it.
+        const SCENE_M: f64 = 10.0;
+        // Magnitude of any reward weight or terminal reward.
+        const REWARD_MAX: f64 = 1e9;
+        // Smallest divisor or distance floor in the reward (keeps every term finite).
+        const REWARD_FLOOR: f64 = 1e-6;
+        // Longest time span of guidance settings, s.
+        const HOUR_S: f64 = 3600.0;
         let r = &self.reward;
         let g = &self.guidance;
-        if !(r.shaping_gamma.is_finite() && (0.0..=1.0).contains(&r.shaping_gamma)) {
-            return bad("reward.shaping_gamma", "must be in [0, 1]");
+        let p = &g.planner;
+        let ik = &g.ik;
+        for (i, v) in self.start_q_rad.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(invalid(
+                    "start_q_rad",
+                    format!("entry {i} must be finite, got {v}"),
+                ));
+            }
         }
-        if !pos(g.waypoint_spacing_m) || !nonneg(g.waypoint_tolerance_m) {
-            return bad(
-                "guidance",
-                "waypoint_spacing_m must be > 0, waypoint_tolerance_m >= 0",
-            );
+        position("target_m", None, &self.target_m, SCENE_M)?;
+        if self.obstacles.len() > MAX_OBSTACLES {
+            return Err(invalid(
+                "obstacles",
+                format!(
+                    "at most {MAX_OBSTACLES} obstacles, got {}",
+                    self.obstacles.len()
+                ),
+            ));
         }
-        if !pos(r.min_distance_m)
-            || !pos(r.obstacle_divisor)
-            || !pos(r.posture_divisor)
-            || !nonneg(r.exploration_std)
-        {
-            return bad(
-                "reward",
-                "min_distance_m, divisors must be > 0, exploration_std >= 0",
-            );
+        for (i, o) in self.obstacles.iter().enumerate() {
+            let at = |e: EnvError| match e {
+                EnvError::InvalidConfig { field, reason } => EnvError::InvalidConfig {
+                    field,
+                    reason: format!("obstacles[{i}]: {reason}"),
+                },
+                e => e,
+            };
+            check("obstacles.radius_m", o.radius_m, Range::above(0.0, SCENE_M)).map_err(at)?;
+            position("obstacles.start_m", Some(i), &o.start_m, SCENE_M)?;
+            position("obstacles.end_m", Some(i), &o.end_m, SCENE_M)?;
+            check(
+                "obstacles.speed_mps",
+                o.speed_mps,
+                Range::closed(0.0, SCENE_M),
+            )
+            .map_err(at)?;
+            check("obstacles.phase", o.phase, Range::half_open(0.0, 1.0)).map_err(at)?;
+            // The planner covers the segment with spheres spaced radius / 2 (`swept_spheres`).
+            let len = (0..3)
+                .map(|k| (o.end_m[k] - o.start_m[k]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            let swept = (len / (0.5 * o.radius_m)).ceil();
+            if swept > MAX_SWEPT_SPHERES as f64 {
+                return Err(invalid(
+                    "obstacles.radius_m",
+                    format!(
+                        "obstacles[{i}]: its {len} m segment needs {swept} planning spheres at \
+                         radius / 2 spacing, more than {MAX_SWEPT_SPHERES}: the radius must be \
+                         at least segment length / {}",
+                        MAX_SWEPT_SPHERES / 2
+                    ),
+                ));
+            }
         }
-        if !pos(g.reference_speed_radps) || !pos(g.edge_resolution_rad) || !nonneg(g.clearance_m) {
-            return bad(
-                "guidance",
-                "reference_speed_radps, edge_resolution_rad must be > 0, clearance_m >= 0",
-            );
-        }
-        if !pos(g.spacetime_horizon_s) || !nonneg(g.replan_lookahead_s) || !nonneg(g.residual_scale)
-        {
-            return bad(
-                "guidance",
-                "spacetime_horizon_s > 0, replan_lookahead_s and residual_scale >= 0",
-            );
-        }
-        g.planner.validate()?;
+        check("dt_s", self.dt_s, Range::closed(1e-4, 1.0))?;
+        count("max_steps", self.max_steps as u64, 1, MAX_STEPS as u64)?;
+        check("action.scale", self.action.scale, Range::closed(0.0, 10.0))?;
+        check(
+            "action.noise_std",
+            self.action.noise_std,
+            Range::closed(0.0, 10.0),
+        )?;
+        check(
+            "action.radps_per_unit",
+            self.action.radps_per_unit,
+            Range::above(0.0, 10.0),
+        )?;
+        let weight = Range::closed(0.0, REWARD_MAX);
+        check("reward.position_weight", r.position_weight, weight)?;
+        check(
+            "reward.position_decay_per_m",
+            r.position_decay_per_m,
+            Range::closed(0.0, 1e3),
+        )?;
+        check("reward.near_numerator_m", r.near_numerator_m, weight)?;
+        check(
+            "reward.near_radius_m",
+            r.near_radius_m,
+            Range::closed(0.0, SCENE_M),
+        )?;
+        check(
+            "reward.min_distance_m",
+            r.min_distance_m,
+            Range::closed(REWARD_FLOOR, SCENE_M),
+        )?;
+        check(
+            "reward.shaping_gamma",
+            r.shaping_gamma,
+            Range::closed(0.0, 1.0),
+        )?;
+        check("reward.direction_weight", r.direction_weight, weight)?;
+        check(
+            "reward.direction_clip_m",
+            r.direction_clip_m,
+            Range::closed(0.0, SCENE_M),
+        )?;
+        let divisor = Range::closed(REWARD_FLOOR, REWARD_MAX);
+        check("reward.obstacle_divisor", r.obstacle_divisor, divisor)?;
+        check("reward.smoothness_weight", r.smoothness_weight, weight)?;
+        check("reward.posture_divisor", r.posture_divisor, divisor)?;
+        check("reward.exploration_std", r.exploration_std, weight)?;
+        check(
+            "reward.collision_penalty",
+            r.collision_penalty,
+            Range::closed(-REWARD_MAX, 0.0),
+        )?;
+        check("reward.success_bonus", r.success_bonus, weight)?;
+        check(
+            "collision_margin_m",
+            self.collision_margin_m,
+            Range::closed(0.0, SCENE_M),
+        )?;
+        check(
+            "success_radius_m",
+            self.success_radius_m,
+            Range::above(0.0, SCENE_M),
+        )?;
+        check(
+            "guidance.clearance_m",
+            g.clearance_m,
+            Range::closed(0.0, SCENE_M),
+        )?;
+        check(
+            "guidance.reference_speed_radps",
+            g.reference_speed_radps,
+            Range::closed(1e-3, 100.0),
+        )?;
+        check(
+            "guidance.planner.range",
+            p.range,
+            Range::closed(1e-4, 100.0),
+        )?;
+        check(
+            "guidance.planner.goal_bias",
+            p.goal_bias,
+            Range::closed(0.0, 1.0),
+        )?;
+        count(
+            "guidance.planner.max_iterations",
+            p.max_iterations,
+            1,
+            MAX_PLANNER_ITERATIONS,
+        )?;
+        check(
+            "guidance.planner.max_time_s",
+            p.max_time_s,
+            Range::above(0.0, 1e9),
+        )?;
+        count(
+            "guidance.shortcut_attempts",
+            g.shortcut_attempts as u64,
+            0,
+            MAX_LOOP_COUNT,
+        )?;
+        check(
+            "guidance.edge_resolution_rad",
+            g.edge_resolution_rad,
+            Range::closed(1e-5, 10.0),
+        )?;
+        check(
+            "guidance.ik.tolerance_m",
+            ik.tolerance_m,
+            Range::above(0.0, SCENE_M),
+        )?;
+        check(
+            "guidance.ik.tolerance_rad",
+            ik.tolerance_rad,
+            Range::above(0.0, std::f64::consts::PI),
+        )?;
+        count(
+            "guidance.ik.max_iterations",
+            ik.max_iterations as u64,
+            1,
+            MAX_LOOP_COUNT,
+        )?;
+        count(
+            "guidance.ik.restarts",
+            ik.restarts as u64,
+            0,
+            MAX_LOOP_COUNT,
+        )?;
+        check("guidance.ik.damping", ik.damping, Range::above(0.0, 1e3))?;
+        check(
+            "guidance.ik.max_step",
+            ik.max_step,
+            Range::above(0.0, 100.0),
+        )?;
+        check(
+            "guidance.ik.orientation_weight_m_per_rad",
+            ik.orientation_weight_m_per_rad,
+            Range::closed(0.0, 100.0),
+        )?;
+        count(
+            "guidance.ik_attempts",
+            g.ik_attempts as u64,
+            1,
+            MAX_IK_ATTEMPTS,
+        )?;
+        check(
+            "guidance.waypoint_spacing_m",
+            g.waypoint_spacing_m,
+            Range::above(0.0, SCENE_M),
+        )?;
+        check(
+            "guidance.waypoint_tolerance_m",
+            g.waypoint_tolerance_m,
+            Range::closed(0.0, SCENE_M),
+        )?;
+        check(
+            "guidance.spacetime_horizon_s",
+            g.spacetime_horizon_s,
+            Range::above(0.0, HOUR_S),
+        )?;
+        check(
+            "guidance.replan_lookahead_s",
+            g.replan_lookahead_s,
+            Range::closed(0.0, HOUR_S),
+        )?;
+        count(
+            "guidance.replan_max",
+            g.replan_max as u64,
+            0,
+            MAX_STEPS as u64,
+        )?;
+        check(
+            "guidance.residual_scale",
+            g.residual_scale,
+            Range::closed(0.0, 10.0),
+        )?;
+        check(
+            "guidance.tracking_gain_per_s",
+            g.tracking_gain_per_s,
+            Range::closed(0.0, 1e4),
+        )?;
+        // The planner's own checks (all implied by the ones above).
+        p.validate()?;
         Ok(())
     }
+}
+
+/// Most control steps per episode (`max_steps`): the guidance's reference holds one
+/// configuration per step.
+const MAX_STEPS: usize = 100_000;
+/// Most obstacles (`obstacles`).
+const MAX_OBSTACLES: usize = 64;
+/// Most spheres covering one obstacle's segment for planning (`swept_spheres`).
+const MAX_SWEPT_SPHERES: usize = 10_000;
+/// Most planner iterations (`guidance.planner.max_iterations`): each may add a tree vertex.
+const MAX_PLANNER_ITERATIONS: u64 = 1_000_000;
+/// Most repetitions of a loop the guidance runs at reset (shortcuts, IK iterations, restarts).
+const MAX_LOOP_COUNT: u64 = 100_000;
+/// Most IK goals tried per plan (`guidance.ik_attempts`).
+const MAX_IK_ATTEMPTS: u64 = 10_000;
+
+fn invalid(field: &'static str, reason: String) -> EnvError {
+    EnvError::InvalidConfig { field, reason }
+}
+
+/// An interval of allowed values.
+#[derive(Clone, Copy)]
+struct Range {
+    lo: f64,
+    lo_open: bool,
+    hi: f64,
+    hi_open: bool,
+}
+
+impl Range {
+    /// `[lo, hi]`.
+    const fn closed(lo: f64, hi: f64) -> Range {
+        Range {
+            lo,
+            lo_open: false,
+            hi,
+            hi_open: false,
+        }
+    }
+
+    /// `(lo, hi]`.
+    const fn above(lo: f64, hi: f64) -> Range {
+        Range {
+            lo,
+            lo_open: true,
+            hi,
+            hi_open: false,
+        }
+    }
+
+    /// `[lo, hi)`.
+    const fn half_open(lo: f64, hi: f64) -> Range {
+        Range {
+            lo,
+            lo_open: false,
+            hi,
+            hi_open: true,
+        }
+    }
+
+    fn contains(&self, v: f64) -> bool {
+        v.is_finite()
+            && if self.lo_open {
+                v > self.lo
+            } else {
+                v >= self.lo
+            }
+            && if self.hi_open {
+                v < self.hi
+            } else {
+                v <= self.hi
+            }
+    }
+}
+
+impl std::fmt::Display for Range {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (l, h) = (
+            if self.lo_open { '(' } else { '[' },
+            if self.hi_open { ')' } else { ']' },
+        );
+        write!(f, "{l}{}, {}{h}", self.lo, self.hi)
+    }
+}
+
+/// `v` is finite and in `range`.
+fn check(field: &'static str, v: f64, range: Range) -> Result<()> {
+    if range.contains(v) {
+        Ok(())
+    } else {
+        Err(invalid(
+            field,
+            format!("must be finite and in {range}, got {v}"),
+        ))
+    }
+}
+
+/// `v` is in `[lo, hi]`.
+fn count(field: &'static str, v: u64, lo: u64, hi: u64) -> Result<()> {
+    if (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(invalid(field, format!("must be in [{lo}, {hi}], got {v}")))
+    }
+}
+
+/// Every coordinate of `p` is finite and within `[-bound, bound]`; `index` names the obstacle.
+fn position(field: &'static str, index: Option<usize>, p: &[f64; 3], bound: f64) -> Result<()> {
+    if p.iter().all(|v| v.is_finite() && v.abs() <= bound) {
+        return Ok(());
+    }
+    let prefix = index.map_or(String::new(), |i| format!("obstacles[{i}]: "));
+    Err(invalid(
+        field,
+        format!("{prefix}every coordinate must be finite and in [-{bound}, {bound}] m, got {p:?}"),
+    ))
 }

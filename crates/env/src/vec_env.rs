@@ -4,7 +4,8 @@ use rayon::prelude::*;
 use veer_rl::Environment;
 
 /// `n` copies of an environment stepped together. A finished copy is reset at once (seeded
-/// `base_seed + episode_index`), and the final observation of its episode is kept.
+/// `base_seed + episode_index`, wrapping around at `u64::MAX`), and the final observation of its
+/// episode is kept.
 pub struct VecEnv<E> {
     envs: Vec<E>,
     obs: Vec<Vec<f32>>,
@@ -46,7 +47,7 @@ where
         let mut obs = Vec::with_capacity(envs.len());
         for (i, e) in envs.iter_mut().enumerate() {
             obs.push(
-                e.reset(Some(base_seed + i as u64))
+                e.reset(Some(base_seed.wrapping_add(i as u64)))
                     .map_err(|source| VecEnvError::Env { index: i, source })?,
             );
         }
@@ -117,7 +118,7 @@ where
             }
             if r.terminated || r.truncated {
                 let next = self.envs[i]
-                    .reset(Some(self.base_seed + self.episodes))
+                    .reset(Some(self.base_seed.wrapping_add(self.episodes)))
                     .map_err(|source| VecEnvError::Env { index: i, source })?;
                 self.episodes += 1;
                 r.final_obs = Some(std::mem::replace(&mut r.obs, next));

@@ -168,21 +168,29 @@ fn step_terms_match_the_state() {
 #[test]
 fn collision_terminates_with_the_penalty() {
     let mut c = quiet();
-    // A still sphere touching the upright arm's link 4 region.
+    // A sphere clear of the upright arm at reset, driven into its link 4 region at 1 m/s (a
+    // still one on the start is rejected by `ArmEnv::new`: every episode would collide).
     c.obstacles = vec![ObstacleConfig {
         radius_m: 0.1,
-        start_m: [0.0, 0.0, 0.7],
+        start_m: [0.4, 0.0, 0.7],
         end_m: [0.0, 0.0, 0.7],
-        speed_mps: 0.0,
+        speed_mps: 1.0,
         phase: 0.0,
     }];
+    c.randomize_phase = false;
     let mut env = ArmEnv::new(c.clone()).unwrap();
     env.reset(Some(0)).unwrap();
-    let s = env.step(&[0.0; 7]).unwrap();
+    assert!(env.info().min_distance_m > c.collision_margin_m);
+    let mut s = env.step(&[0.0; 7]).unwrap();
+    while !s.terminated && !s.truncated {
+        assert_eq!(env.info().terms.collision, 0.0);
+        s = env.step(&[0.0; 7]).unwrap();
+    }
     assert!(s.terminated && !s.truncated);
+    assert!(env.step_index() < 12);
     assert_eq!(env.outcome(), Outcome::Collision);
     assert_eq!(env.info().terms.collision, c.reward.collision_penalty);
-    assert!(env.info().min_distance_m < 0.0);
+    assert!(env.info().min_distance_m < c.collision_margin_m);
     assert_eq!(env.episode_info()["collision"], 1.0);
     assert!(matches!(env.step(&[0.0; 7]), Err(EnvError::NeedsReset)));
 }

@@ -293,7 +293,106 @@ impl RunConfig {
                 "variant {v:?} must be letters, digits and underscores"
             )));
         }
+        if self.threads > 1024 {
+            return Err(Error::Config(format!(
+                "threads {} is more than 1024",
+                self.threads
+            )));
+        }
+        let learner = match self.algo {
+            Algo::Sac => self.sac.validate(),
+            Algo::Ddpg => self.ddpg.validate(),
+        };
+        if let Err(veer_rl::Error::InvalidConfig { field, reason }) = learner {
+            return Err(Error::Config(format!(
+                "{}.{field}: {reason}",
+                self.algo.name()
+            )));
+        }
+        learner?;
         self.env.validate()?;
+        self.check_memory()?;
         Ok(self)
     }
+
+    /// The algorithm's `(name, buffer_size, batch_size, net_arch)`.
+    fn learner_sizes(&self) -> (&'static str, usize, usize, &[usize]) {
+        match self.algo {
+            Algo::Sac => (
+                "sac",
+                self.sac.buffer_size,
+                self.sac.batch_size,
+                &self.sac.net_arch,
+            ),
+            Algo::Ddpg => (
+                "ddpg",
+                self.ddpg.buffer_size,
+                self.ddpg.batch_size,
+                &self.ddpg.net_arch,
+            ),
+        }
+    }
+
+    /// About how many bytes the run holds at most: the replay buffer and the demonstrations
+    /// full, the networks with their targets and Adam's moments, and a minibatch's activations.
+    /// An estimate from above, within a factor of two.
+    pub fn memory_estimate_bytes(&self) -> u128 {
+        let (_, buffer, batch, arch) = self.learner_sizes();
+        let obs = 32 + 6 * self.env.obstacles.len() as u128;
+        let act = 7u128;
+        let row = 4 * (2 * obs + act + 2);
+        let demos = self.demo_episodes as u128 * self.env.max_steps as u128;
+        let mlp = |inputs: u128, out: u128| -> u128 {
+            let mut last = inputs;
+            let mut params = 0u128;
+            for &w in arch {
+                params = params.saturating_add(last.saturating_mul(w as u128 + 1));
+                last = w as u128;
+            }
+            params.saturating_add(last.saturating_mul(out + 1))
+        };
+        // Actor with Adam's two moments; two critics with targets and moments.
+        let params = mlp(obs, 2 * act)
+            .saturating_mul(3)
+            .saturating_add(mlp(obs + act, 1).saturating_mul(8));
+        let width: u128 = arch.iter().map(|&w| w as u128).sum::<u128>() + obs + act;
+        let activations = (batch as u128).saturating_mul(width).saturating_mul(4 * 12);
+        (buffer as u128)
+            .saturating_add(demos)
+            .saturating_add(batch as u128)
+            .saturating_mul(row)
+            .saturating_add(params.saturating_mul(4))
+            .saturating_add(activations)
+    }
+
+    /// The batch fits the buffer, and the whole run fits this machine's memory (so a typo in a
+    /// size is an error now, not an abort on allocation later).
+    fn check_memory(&self) -> Result<()> {
+        let (name, buffer, batch, _) = self.learner_sizes();
+        if batch > buffer {
+            return Err(Error::Config(format!(
+                "{name}.batch_size {batch} exceeds {name}.buffer_size {buffer}"
+            )));
+        }
+        let need = self.memory_estimate_bytes();
+        let have = machine_memory_bytes().unwrap_or(1 << 40);
+        if need > have as u128 {
+            return Err(Error::Config(format!(
+                "{name}.buffer_size {buffer}, {name}.batch_size {batch}, {name}.net_arch {:?} and demo_episodes {} need about {:.1} GiB, more than this machine's {:.1} GiB",
+                self.learner_sizes().3,
+                self.demo_episodes,
+                need as f64 / f64::from(1u32 << 30),
+                have as f64 / f64::from(1u32 << 30)
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Physical memory, bytes (Linux: `MemTotal` of `/proc/meminfo`; `None` elsewhere).
+fn machine_memory_bytes() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    kib.checked_mul(1024)
 }

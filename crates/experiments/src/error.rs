@@ -33,6 +33,14 @@ pub enum Error {
         /// What is wrong.
         reason: String,
     },
+    /// A run folder cannot be continued exactly (`--resume`).
+    #[error("cannot resume {dir}: {reason}")]
+    Resume {
+        /// The run folder.
+        dir: PathBuf,
+        /// Why not.
+        reason: String,
+    },
     /// No run folders were found where some were expected.
     #[error("no run folders (with config.toml) under {0}")]
     NoRuns(PathBuf),

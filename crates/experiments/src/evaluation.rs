@@ -20,6 +20,7 @@ pub struct EpisodeTrace {
     /// How it ended.
     pub outcome: Outcome,
     /// Undiscounted return.
+    #[serde(with = "crate::json_f64")]
     pub episode_return: f64,
     /// End-effector position at reset and after every step, world frame, m.
     pub ee_m: Vec<[f64; 3]>,
@@ -39,20 +40,28 @@ pub struct EvalStats {
     /// Episodes.
     pub episodes: usize,
     /// Share of episodes that reached the target.
+    #[serde(with = "crate::json_f64")]
     pub success_rate: f64,
     /// Share that collided.
+    #[serde(with = "crate::json_f64")]
     pub collision_rate: f64,
     /// Share that ran out of time.
+    #[serde(with = "crate::json_f64")]
     pub timeout_rate: f64,
     /// Mean undiscounted return.
+    #[serde(with = "crate::json_f64")]
     pub mean_return: f64,
     /// Standard deviation of the returns.
+    #[serde(with = "crate::json_f64")]
     pub std_return: f64,
     /// Mean end-effector path length, m.
+    #[serde(with = "crate::json_f64")]
     pub mean_path_length_m: f64,
     /// Mean episode length, steps.
+    #[serde(with = "crate::json_f64")]
     pub mean_length: f64,
     /// Mean over episodes of the smallest arm-to-obstacle distance, m.
+    #[serde(with = "crate::json_f64")]
     pub mean_min_distance_m: f64,
 }
 

@@ -22,6 +22,7 @@ pub mod config;
 pub mod diagnose;
 mod error;
 pub mod evaluation;
+pub mod json_f64;
 pub mod logs;
 pub mod plots;
 pub mod report;

@@ -1,10 +1,11 @@
 //! A run folder's log files and the training callback that writes them.
 //!
 //! Every line of `metrics.csv`, `metrics.jsonl`, `eval.jsonl` and `timing.csv` starts with the
-//! environment step it belongs to. Files are flushed before each checkpoint; on resume,
-//! [`truncate_logs`] drops every line past the checkpoint's step, so nothing is lost or
-//! duplicated and the finished files equal an uninterrupted run's (wall-clock figures live
-//! only in `timing.csv`).
+//! environment step it belongs to. Files are flushed before each checkpoint, and the checkpoint
+//! keeps each file's length and CRC-32 then ([`LOGS_JSON`]). On resume, [`restore_logs`] checks
+//! that every log still begins with exactly what the checkpoint saw and cuts it there, so
+//! nothing is lost or duplicated and the finished files equal an uninterrupted run's
+//! (wall-clock figures live only in `timing.csv`).
 
 use std::collections::VecDeque;
 use std::fs::{File, OpenOptions};
@@ -14,7 +15,7 @@ use std::time::Instant;
 
 use indicatif::ProgressBar;
 use veer_env::ArmEnv;
-use veer_rl::checkpoint::write_atomic;
+use veer_rl::checkpoint::{FileSum, read_json};
 use veer_rl::metrics::names;
 use veer_rl::{Callback, Control, StepInfo, TrainerView};
 
@@ -31,6 +32,11 @@ pub const EVAL_JSONL: &str = "eval.jsonl";
 pub const TIMING_CSV: &str = "timing.csv";
 /// The checkpoint folder.
 pub const CHECKPOINTS: &str = "checkpoints";
+
+/// In a checkpoint: each log's length and CRC-32 when the checkpoint was taken.
+pub const LOGS_JSON: &str = "logs.json";
+/// The logs a checkpoint covers.
+const LOGS: [&str; 4] = [METRICS_CSV, METRICS_JSONL, EVAL_JSONL, TIMING_CSV];
 
 const CSV_HEADER: &str = "step,name,value";
 const TIMING_HEADER: &str = "step,wall_s,steps_per_s";
@@ -92,28 +98,73 @@ fn complete_lines(text: &str) -> &str {
     text.rfind('\n').map_or("", |i| &text[..=i])
 }
 
-/// Drops every line of the run's logs whose step is past `step` (and any torn last line),
-/// keeping headers. Missing files are fine.
-pub fn truncate_logs(run_dir: &Path, step: u64) -> Result<()> {
-    for name in [METRICS_CSV, METRICS_JSONL, EVAL_JSONL, TIMING_CSV] {
+/// Checks that every log of `run_dir` begins with what the checkpoint `ckpt` (at `step`) saw,
+/// and cuts it there: what a crashed session logged after the checkpoint goes, and is logged
+/// again. A log that is shorter or differs is an [`Error::Resume`]: the run cannot be continued
+/// exactly, and nothing is changed.
+pub fn restore_logs(run_dir: &Path, ckpt: &Path, step: u64) -> Result<()> {
+    let sums: std::collections::BTreeMap<String, FileSum> = read_json(&ckpt.join(LOGS_JSON))?;
+    let mut cut = Vec::new();
+    for name in LOGS {
         let path = run_dir.join(name);
-        let Ok(text) = std::fs::read_to_string(&path) else {
-            continue;
+        let want = sums.get(name).copied().unwrap_or(FileSum::of(b""));
+        let bytes = match std::fs::read(&path) {
+            Ok(b) => b,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+            Err(e) => return Err(Error::io(&path, e)),
         };
-        // A last line without its newline was torn by a crash: drop it.
-        let complete = complete_lines(&text);
-        let mut kept = String::with_capacity(complete.len());
-        for (i, line) in complete.lines().enumerate() {
-            let keep = match line_step(line) {
-                Some(s) => s <= step,
-                None => i == 0 && !line.starts_with('{') && !line.is_empty(),
-            };
-            if keep {
-                kept.push_str(line);
-                kept.push('\n');
-            }
+        let len = usize::try_from(want.bytes).unwrap_or(usize::MAX);
+        if bytes.len() < len || FileSum::of(&bytes[..len]) != want {
+            return Err(Error::Resume {
+                dir: run_dir.to_path_buf(),
+                reason: format!(
+                    "{} does not begin with what the checkpoint at step {step} logged ({} bytes, CRC-32 {:08x}; the file has {} bytes): it was changed or lost",
+                    path.display(),
+                    want.bytes,
+                    want.crc32,
+                    bytes.len()
+                ),
+            });
         }
-        write_atomic(&path, |w| w.write_all(kept.as_bytes()))?;
+        cut.push((path, want.bytes, bytes.len() as u64));
+    }
+    for (path, keep, had) in cut {
+        if keep < had {
+            let f = OpenOptions::new()
+                .write(true)
+                .open(&path)
+                .map_err(|e| Error::io(&path, e))?;
+            f.set_len(keep).map_err(|e| Error::io(&path, e))?;
+            f.sync_all().map_err(|e| Error::io(&path, e))?;
+        }
+    }
+    Ok(())
+}
+
+/// The largest step any log line of `run_dir` belongs to (0 without logs).
+pub fn last_logged_step(run_dir: &Path) -> Result<u64> {
+    let mut last = 0;
+    for name in LOGS {
+        let path = run_dir.join(name);
+        match std::fs::read_to_string(&path) {
+            Ok(t) => last = t.lines().filter_map(line_step).fold(last, u64::max),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(Error::io(&path, e)),
+        }
+    }
+    Ok(last)
+}
+
+/// Removes the logs of a run that starts from step 0 (one that never reached a checkpoint).
+pub fn clear_logs(run_dir: &Path) -> Result<()> {
+    for name in LOGS {
+        let path = run_dir.join(name);
+        match std::fs::remove_file(&path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(Error::io(&path, e));
+            }
+            _ => {}
+        }
     }
     Ok(())
 }
@@ -131,30 +182,42 @@ pub fn wall_time_until(run_dir: &Path, step: u64) -> f64 {
         .unwrap_or(0.0)
 }
 
-/// Reads every [`EvalStats`] of `eval.jsonl`.
-pub fn read_evals(run_dir: &Path) -> Result<Vec<EvalStats>> {
+/// Every [`EvalStats`] of `eval.jsonl`, and a note for each line that does not parse
+/// (`file:line: error`), which is skipped. A missing file has none.
+pub fn read_evals(run_dir: &Path) -> Result<(Vec<EvalStats>, Vec<String>)> {
     let path = run_dir.join(EVAL_JSONL);
-    let Ok(text) = std::fs::read_to_string(&path) else {
-        return Ok(Vec::new());
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Default::default()),
+        Err(e) => return Err(Error::io(&path, e)),
     };
-    complete_lines(&text)
-        .lines()
-        .filter(|l| !l.trim().is_empty())
-        .map(|l| {
-            serde_json::from_str(l).map_err(|e| Error::Malformed {
-                path: path.clone(),
-                reason: e.to_string(),
-            })
-        })
-        .collect()
+    let (mut evals, mut bad) = (Vec::new(), Vec::new());
+    for (i, line) in complete_lines(&text).lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        match serde_json::from_str(line) {
+            Ok(e) => evals.push(e),
+            Err(e) => bad.push(format!("{}:{}: {e}", path.display(), i + 1)),
+        }
+    }
+    Ok((evals, bad))
 }
 
-/// Reads `metrics.csv` as `(step, name, value)`.
-pub fn read_metrics(run_dir: &Path) -> Result<Vec<(u64, String, f64)>> {
+/// One row of `metrics.csv`: `(step, name, value)`.
+pub type MetricRow = (u64, String, f64);
+
+/// The rows of `metrics.csv`, and a note for each line that does not
+/// parse (`file:line: text`), which is skipped. A missing file has no rows.
+pub fn read_metrics(run_dir: &Path) -> Result<(Vec<MetricRow>, Vec<String>)> {
     let path = run_dir.join(METRICS_CSV);
-    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-    let mut out = Vec::new();
-    for line in complete_lines(&text).lines().skip(1) {
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Default::default()),
+        Err(e) => return Err(Error::io(&path, e)),
+    };
+    let (mut rows, mut bad) = (Vec::new(), Vec::new());
+    for (i, line) in complete_lines(&text).lines().enumerate().skip(1) {
         let mut f = line.splitn(3, ',');
         let parsed = (|| {
             let s = f.next()?.parse().ok()?;
@@ -163,16 +226,15 @@ pub fn read_metrics(run_dir: &Path) -> Result<Vec<(u64, String, f64)>> {
             Some((s, n, v))
         })();
         match parsed {
-            Some(r) => out.push(r),
-            None => {
-                return Err(Error::Malformed {
-                    path,
-                    reason: format!("bad line {line:?}"),
-                });
-            }
+            Some(r) => rows.push(r),
+            None => bad.push(format!(
+                "{}:{}: unreadable line {line:?}",
+                path.display(),
+                i + 1
+            )),
         }
     }
-    Ok(out)
+    Ok((rows, bad))
 }
 
 /// Where and how often the logger evaluates and checkpoints.
@@ -224,7 +286,7 @@ impl RunLogger {
         start_step: u64,
     ) -> Result<Self> {
         let wall_before_s = wall_time_until(dir, start_step);
-        let last_eval = read_evals(dir)?.last().map(|e| e.success_rate);
+        let last_eval = read_evals(dir)?.0.last().map(|e| e.success_rate);
         Ok(RunLogger {
             csv: Appender::open(dir.join(METRICS_CSV), Some(CSV_HEADER))?,
             jsonl: Appender::open(dir.join(METRICS_JSONL), None)?,
@@ -255,10 +317,7 @@ impl RunLogger {
         m.insert("step".into(), step.into());
         for (k, v) in values {
             self.csv.line(&format!("{step},{k},{v}"))?;
-            m.insert(
-                (*k).to_string(),
-                serde_json::Number::from_f64(*v).map_or(serde_json::Value::Null, Into::into),
-            );
+            m.insert((*k).to_string(), crate::json_f64::value(*v));
         }
         self.jsonl.line(&serde_json::Value::Object(m).to_string())
     }
@@ -282,7 +341,17 @@ impl RunLogger {
         ] {
             a.sync()?;
         }
-        run.save_checkpoint(&self.dir.join(CHECKPOINTS).join("latest"), true)?;
+        let mut sums = std::collections::BTreeMap::new();
+        for name in LOGS {
+            sums.insert(name, FileSum::of_file(&self.dir.join(name))?);
+        }
+        let sums = serde_json::to_vec_pretty(&sums)
+            .map_err(|e| Error::Config(format!("cannot write {LOGS_JSON}: {e}")))?;
+        run.save_checkpoint_with(
+            &self.dir.join(CHECKPOINTS).join("latest"),
+            true,
+            &[(LOGS_JSON, &sums)],
+        )?;
         Ok(())
     }
 }
@@ -290,7 +359,7 @@ impl RunLogger {
 impl Callback for RunLogger {
     fn on_step(&mut self, step: &StepInfo<'_>, run: &TrainerView<'_>) -> veer_rl::Result<Control> {
         let s = step.num_timesteps;
-        let wrap = |e: Error| veer_rl::Error::environment(e);
+        let wrap = veer_rl::Error::callback::<Error>;
         if let Some(e) = step.episode {
             let m = e.metrics();
             let v: Vec<(&str, f64)> = m.iter().map(|(k, x)| (k.as_str(), *x)).collect();
@@ -310,7 +379,7 @@ impl Callback for RunLogger {
             self.record(s, &v).map_err(wrap)?;
         }
         let sch = self.schedule;
-        if sch.eval_every_steps > 0 && s % sch.eval_every_steps == 0 {
+        if sch.eval_every_steps > 0 && s.is_multiple_of(sch.eval_every_steps) {
             let ev = evaluate(
                 run.policy(),
                 &mut self.eval_env,
@@ -332,18 +401,17 @@ impl Callback for RunLogger {
                 ],
             )
             .map_err(wrap)?;
-            let line = serde_json::to_string(&st)
-                .map_err(|e| veer_rl::Error::environment(Error::Config(e.to_string())))?;
+            let line = serde_json::to_string(&st).map_err(veer_rl::Error::Json)?;
             self.evals.line(&line).map_err(wrap)?;
             self.last_eval = Some(st.success_rate);
         }
-        if (sch.checkpoint_every_steps > 0 && s % sch.checkpoint_every_steps == 0)
+        if (sch.checkpoint_every_steps > 0 && s.is_multiple_of(sch.checkpoint_every_steps))
             || s == sch.total_steps
         {
             self.checkpoint(s, run).map_err(wrap)?;
         }
         self.bar.set_position(s);
-        if s % 100 == 0 || step.episode.is_some() {
+        if s.is_multiple_of(100) || step.episode.is_some() {
             let n = self.recent_success.len().max(1) as f64;
             let train = 100.0 * self.recent_success.iter().sum::<f64>() / n;
             let eval = self

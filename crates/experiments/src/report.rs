@@ -12,8 +12,11 @@ use crate::config::{Algo, RunConfig};
 use crate::evaluation::{EvalStats, Evaluation};
 use crate::logs::{read_evals, read_metrics};
 use crate::plots::{self, ActionHist, Band, OutcomePie};
-use crate::train::{CONFIG_TOML, EVAL_FINAL_JSON, RunSummary, read_summary};
+use crate::train::{CONFIG_TOML, EVAL_FINAL_JSON, RunSummary, SUMMARY_JSON, read_summary};
 use crate::{Error, Result};
+
+/// The report's file name.
+pub const REPORT_MD: &str = "report.md";
 
 /// Everything logged by one run folder.
 #[derive(Debug, Clone)]
@@ -30,13 +33,20 @@ pub struct RunRecord {
     pub final_eval: Option<Evaluation>,
     /// The summary, once finished.
     pub summary: Option<RunSummary>,
+    /// Lines of the logs that did not parse and were skipped (`file:line: text`).
+    pub warnings: Vec<String>,
 }
 
 impl RunRecord {
     /// Reads a run folder.
     pub fn load(dir: &Path) -> Result<Self> {
         let config = RunConfig::from_file(dir.join(CONFIG_TOML))?;
-        let metrics = read_metrics(dir).unwrap_or_default();
+        let (metrics, mut warnings) = read_metrics(dir)?;
+        let (evals, eval_warnings) = read_evals(dir)?;
+        warnings.extend(eval_warnings);
+        for w in &warnings {
+            eprintln!("warning: {w} (skipped)");
+        }
         let mut by_step: BTreeMap<u64, (Option<f64>, Option<f64>)> = BTreeMap::new();
         for (s, n, v) in metrics {
             if n == names::EPISODIC_RETURN {
@@ -57,8 +67,13 @@ impl RunRecord {
         };
         Ok(RunRecord {
             dir: dir.to_path_buf(),
-            evals: read_evals(dir)?,
-            summary: read_summary(dir).ok(),
+            evals,
+            summary: if dir.join(SUMMARY_JSON).exists() {
+                Some(read_summary(dir)?)
+            } else {
+                None
+            },
+            warnings,
             final_eval,
             episodes,
             config,
@@ -298,10 +313,10 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles> {
                         .iter()
                         .map(|e| (e.step as f64, 100.0 * e.success_rate))
                         .collect();
-                    if let Some(f) = &r.final_eval {
-                        if c.last().is_none_or(|l| l.0 < f.stats.step as f64) {
-                            c.push((f.stats.step as f64, 100.0 * f.stats.success_rate));
-                        }
+                    if let Some(f) = &r.final_eval
+                        && c.last().is_none_or(|l| l.0 < f.stats.step as f64)
+                    {
+                        c.push((f.stats.step as f64, 100.0 * f.stats.success_rate));
                     }
                     c
                 })
@@ -388,7 +403,7 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles> {
     let json = serde_json::to_vec_pretty(&rows).map_err(|e| Error::Config(e.to_string()))?;
     write_atomic(&out.join("results.json"), |w| w.write_all(&json))?;
     let md = markdown(dir, &runs, &rows, &files, out);
-    let report = out.join("report.md");
+    let report = out.join(REPORT_MD);
     write_atomic(&report, |w| w.write_all(md.as_bytes()))?;
     Ok(ReportFiles {
         report,
@@ -480,6 +495,13 @@ fn markdown(
                     r.config.seed
                 );
             }
+        }
+    }
+    let warnings: Vec<&String> = runs.iter().flat_map(|r| &r.warnings).collect();
+    if !warnings.is_empty() {
+        let _ = writeln!(s, "\n## Warnings\n");
+        for w in warnings {
+            let _ = writeln!(s, "- {w} (skipped)");
         }
     }
     let _ = writeln!(s, "\n## Plots\n");

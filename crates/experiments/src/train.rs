@@ -12,7 +12,9 @@ use veer_rl::checkpoint::{read_json, write_atomic, write_json};
 use crate::agent::Agent;
 use crate::config::{Algo, RunConfig, guidance_name};
 use crate::evaluation::{EvalStats, Evaluation, evaluate};
-use crate::logs::{CHECKPOINTS, LoggerSchedule, RunLogger, truncate_logs};
+use crate::logs::{
+    CHECKPOINTS, LoggerSchedule, RunLogger, clear_logs, last_logged_step, restore_logs,
+};
 use crate::{Error, Result};
 
 /// The resolved configuration of a run.
@@ -114,22 +116,36 @@ pub fn run_prefix(config: &RunConfig) -> String {
     )
 }
 
-/// The newest run folder under `out` for this scenario and seed.
-pub fn find_run(out: &Path, config: &RunConfig) -> Option<PathBuf> {
+/// Every run folder under `out` for this scenario and seed, oldest first (names end in their
+/// creation time).
+fn run_dirs(out: &Path, config: &RunConfig) -> Result<Vec<PathBuf>> {
     let prefix = run_prefix(config);
-    let mut dirs: Vec<PathBuf> = std::fs::read_dir(out)
-        .ok()?
-        .filter_map(|e| e.ok())
-        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
-        .map(|e| e.path())
-        .filter(|p| p.join(CONFIG_TOML).is_file())
-        .collect();
+    let entries = match std::fs::read_dir(out) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(Error::io(out, e)),
+    };
+    let mut dirs = Vec::new();
+    for e in entries {
+        let e = e.map_err(|e| Error::io(out, e))?;
+        if e.file_name().to_string_lossy().starts_with(&prefix) && e.path().is_dir() {
+            dirs.push(e.path());
+        }
+    }
     dirs.sort();
-    dirs.pop()
+    Ok(dirs)
+}
+
+/// The run folder `--resume` continues: the newest unfinished one of this scenario and seed
+/// under `out`, else the newest finished one; `None` if there is none.
+pub fn find_run(out: &Path, config: &RunConfig) -> Result<Option<PathBuf>> {
+    let dirs = run_dirs(out, config)?;
+    let unfinished = dirs.iter().rev().find(|d| !d.join(SUMMARY_JSON).exists());
+    Ok(unfinished.or(dirs.last()).cloned())
 }
 
 /// The newest complete checkpoint of a run (`latest`, or `latest.old` if a crash hit the
-/// moment of replacing it).
+/// moment of replacing it), without checking it.
 pub fn latest_checkpoint(run_dir: &Path) -> Option<PathBuf> {
     let c = run_dir.join(CHECKPOINTS);
     ["latest", "latest.old"]
@@ -162,22 +178,173 @@ fn progress_bar(opts: &TrainOptions, total: u64, label: &str) -> ProgressBar {
     bar
 }
 
+/// The file a training process holds locked (`flock`) while it trains a run folder.
+pub const LOCK_FILE: &str = "train.lock";
+
+/// An exclusive lock on a run folder, released when dropped (or when the process dies).
+#[derive(Debug)]
+pub struct RunLock {
+    _file: std::fs::File,
+}
+
+impl RunLock {
+    /// Locks `run_dir`, or fails at once if another process holds it.
+    pub fn acquire(run_dir: &Path) -> Result<Self> {
+        let path = run_dir.join(LOCK_FILE);
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .map_err(|e| Error::io(&path, e))?;
+        match file.try_lock() {
+            Ok(()) => Ok(RunLock { _file: file }),
+            Err(std::fs::TryLockError::WouldBlock) => Err(Error::Resume {
+                dir: run_dir.to_path_buf(),
+                reason: format!("another process is training it (it holds {LOCK_FILE})"),
+            }),
+            Err(std::fs::TryLockError::Error(e)) => Err(Error::io(&path, e)),
+        }
+    }
+}
+
+/// The fields (dotted TOML paths) where two configurations differ, `threads` aside (it changes
+/// no result).
+pub fn config_differences(a: &RunConfig, b: &RunConfig) -> Vec<String> {
+    fn walk(path: &str, a: &serde_json::Value, b: &serde_json::Value, out: &mut Vec<String>) {
+        use serde_json::Value::Object;
+        match (a, b) {
+            (Object(x), Object(y)) => {
+                let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+                for k in keys {
+                    let p = if path.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{path}.{k}")
+                    };
+                    let null = serde_json::Value::Null;
+                    walk(
+                        &p,
+                        x.get(k).unwrap_or(&null),
+                        y.get(k).unwrap_or(&null),
+                        out,
+                    );
+                }
+            }
+            _ if a != b => out.push(format!("{path} ({a} here, {b} asked)")),
+            _ => {}
+        }
+    }
+    let value = |c: &RunConfig| {
+        let mut c = c.clone();
+        c.threads = 0;
+        serde_json::to_value(&c).unwrap_or_default()
+    };
+    let mut out = Vec::new();
+    walk("", &value(a), &value(b), &mut out);
+    out
+}
+
+/// The checkpoint a run folder continues from, checked for being complete. `None` when the run
+/// never reached its first checkpoint (its logs end before it), so starting over loses nothing;
+/// an error when a checkpoint should be there and is not, or is damaged.
+fn resume_point(dir: &Path, config: &RunConfig) -> Result<Option<PathBuf>> {
+    let c = dir.join(CHECKPOINTS);
+    let (latest, old) = (c.join("latest"), c.join("latest.old"));
+    let bad = |reason: String| Error::Resume {
+        dir: dir.to_path_buf(),
+        reason,
+    };
+    // A crash between the two renames of a checkpoint leaves only `latest.old`.
+    let ckpt = if latest.exists() || std::fs::symlink_metadata(&latest).is_ok() {
+        latest
+    } else if old.exists() {
+        old
+    } else {
+        let first = match config.checkpoint_every_steps {
+            0 => config.total_steps,
+            n => n.min(config.total_steps),
+        };
+        let logged = last_logged_step(dir)?;
+        if logged >= first {
+            return Err(bad(format!(
+                "its logs reach step {logged} but {} is missing (a checkpoint is written every {} steps)",
+                c.join("latest").display(),
+                first
+            )));
+        }
+        return Ok(None);
+    };
+    if !ckpt.is_dir() {
+        return Err(bad(format!(
+            "{} is not a checkpoint folder",
+            ckpt.display()
+        )));
+    }
+    veer_rl::checkpoint::verify_manifest(&ckpt)?;
+    Ok(Some(ckpt))
+}
+
 /// Trains one run under `opts.out` (or resumes it), then evaluates it, writes its summary and
-/// plots, and returns the summary. A finished run found by `resume` is returned as it is.
+/// plots, and returns the summary.
+///
+/// With `opts.resume` it continues the newest unfinished run of the same scenario and seed,
+/// exactly: it refuses (with [`Error::Resume`]) a folder whose `config.toml` is missing or
+/// differs from `config` (`threads` aside), whose checkpoint is missing or damaged, or whose
+/// logs do not match the checkpoint, and it never truncates a log before the checkpoint that
+/// log must match is loaded. A finished run is returned as it is (its report written if a
+/// crash left it out). A process holds the run folder's [`LOCK_FILE`] while it trains.
 pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
     let requested = config.resolved()?;
+    let notice = |msg: String| {
+        if opts.show_progress {
+            match &opts.progress {
+                Some(m) => {
+                    let _ = m.println(msg);
+                }
+                None => eprintln!("{msg}"),
+            }
+        }
+    };
     let existing = if opts.resume {
-        find_run(&opts.out, &requested)
+        find_run(&opts.out, &requested)?
     } else {
         None
     };
-    let (dir, config) = match existing {
+    let (dir, config, _lock) = match existing {
         Some(dir) => {
-            if dir.join(SUMMARY_JSON).is_file() {
-                return read_summary(&dir);
+            let lock = RunLock::acquire(&dir)?;
+            if dir.join(SUMMARY_JSON).exists() {
+                let summary = read_summary(&dir)?;
+                if opts.plots && !dir.join(crate::report::REPORT_MD).is_file() {
+                    crate::report::write_report(&dir, &dir)?;
+                }
+                notice(format!("{} finished already", dir.display()));
+                return Ok(summary);
             }
-            let config = RunConfig::from_file(dir.join(CONFIG_TOML))?.resolved()?;
-            (dir, config)
+            let path = dir.join(CONFIG_TOML);
+            if !path.is_file() {
+                return Err(Error::Resume {
+                    dir,
+                    reason: format!("{CONFIG_TOML} is missing, so the run cannot be continued"),
+                });
+            }
+            let config = RunConfig::from_file(&path)?.resolved()?;
+            let diff = config_differences(&config, &requested);
+            if !diff.is_empty() {
+                return Err(Error::Resume {
+                    dir,
+                    reason: format!(
+                        "its {CONFIG_TOML} differs from the configuration asked for in {}; pass the options it was started with, or train without --resume",
+                        diff.join(", ")
+                    ),
+                });
+            }
+            let config = RunConfig {
+                threads: requested.threads,
+                ..config
+            };
+            (dir, config, lock)
         }
         None => {
             let base = opts
@@ -190,17 +357,43 @@ pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
                 k += 1;
             }
             std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+            let lock = RunLock::acquire(&dir)?;
             let text = requested.to_toml()?;
             write_atomic(&dir.join(CONFIG_TOML), |w| w.write_all(text.as_bytes()))?;
-            (dir, requested)
+            (dir, requested, lock)
         }
     };
     veer_rl::set_num_threads(config.threads);
     let mut env = ArmEnv::new(config.env.clone())?;
     let eval_env = ArmEnv::new(config.env.clone())?;
-    let mut agent = match latest_checkpoint(&dir) {
-        Some(ckpt) => Agent::load(config.algo, &ckpt)?,
+    let mut agent = match resume_point(&dir, &config)? {
+        Some(ckpt) => {
+            let agent = Agent::load(config.algo, &ckpt)?;
+            let step = agent.state().num_timesteps;
+            if step > config.total_steps {
+                return Err(Error::Resume {
+                    dir,
+                    reason: format!(
+                        "its checkpoint is at step {step}, past total_steps {}",
+                        config.total_steps
+                    ),
+                });
+            }
+            restore_logs(&dir, &ckpt, step)?;
+            notice(format!(
+                "resuming {} at step {step} of {}",
+                dir.display(),
+                config.total_steps
+            ));
+            agent
+        }
         None => {
+            clear_logs(&dir)?;
+            notice(format!(
+                "training {} from step 0 to {}",
+                dir.display(),
+                config.total_steps
+            ));
             let mut agent = Agent::new(&config, &env)?;
             if config.demo_episodes > 0 {
                 let demos = agent.collect_demonstrations(&mut env, config.demo_episodes)?;
@@ -210,7 +403,6 @@ pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
         }
     };
     let start = agent.state().num_timesteps;
-    truncate_logs(&dir, start)?;
     let bar = progress_bar(
         opts,
         config.total_steps,
@@ -256,6 +448,8 @@ pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
         run_dir: dir.clone(),
     };
     write_json(&dir.join(SUMMARY_JSON), &summary)?;
+    // What the run wrote must read back (a resume or report reads it).
+    let summary = read_summary(&dir)?;
     if opts.plots {
         crate::report::write_report(&dir, &dir)?;
     }

@@ -7,6 +7,22 @@ pub enum KinematicsError {
     /// The URDF text could not be parsed.
     #[error("malformed URDF: {0}")]
     Urdf(#[from] urdf_rs::UrdfError),
+    /// The URDF text is longer than [`crate::MAX_URDF_BYTES`].
+    #[error("the URDF is {bytes} bytes long, more than the {limit} accepted")]
+    UrdfTooLarge {
+        /// Its length in bytes.
+        bytes: u64,
+        /// The bound, [`crate::MAX_URDF_BYTES`].
+        limit: usize,
+    },
+    /// The URDF's elements nest deeper than [`crate::MAX_URDF_DEPTH`] levels.
+    #[error("the URDF's elements nest deeper than {limit} levels (line {line})")]
+    UrdfTooDeep {
+        /// The bound, [`crate::MAX_URDF_DEPTH`].
+        limit: usize,
+        /// The line of the first element beyond it.
+        line: usize,
+    },
     /// A URDF file could not be read.
     #[error("cannot read URDF file {path}: {source}")]
     Io {
@@ -74,7 +90,7 @@ pub enum KinematicsError {
         /// The leader.
         leader: String,
     },
-    /// A joint axis has zero length.
+    /// A joint axis (of a movable joint) is the zero vector.
     #[error("joint `{joint}` has a zero-length axis")]
     ZeroAxis {
         /// The joint.
@@ -86,8 +102,40 @@ pub enum KinematicsError {
         /// Where the value was found.
         element: String,
     },
-    /// A joint's limits are inverted or not numbers.
-    #[error("joint `{joint}` has invalid limits [{lower}, {upper}]")]
+    /// A value in the URDF is larger in magnitude than the crate accepts (see [`crate::MAX_LENGTH_M`]).
+    #[error("{element}: {value} exceeds the bound of {limit} in magnitude")]
+    ValueOutOfRange {
+        /// Where the value was found.
+        element: String,
+        /// The value.
+        value: f64,
+        /// The bound on its magnitude.
+        limit: f64,
+    },
+    /// A revolute or prismatic joint has no `<limit>` element (the URDF specification requires one).
+    #[error(
+        "joint `{joint}` is {kind} but has no <limit> element (URDF requires one for revolute and prismatic joints; use a continuous joint for unbounded rotation)"
+    )]
+    MissingLimit {
+        /// The joint.
+        joint: String,
+        /// Its type, `"revolute"` or `"prismatic"`.
+        kind: &'static str,
+    },
+    /// One attribute of a joint's `<limit>` is NaN, infinite, negative or out of range.
+    #[error("joint `{joint}` has an invalid limit {attribute} = {value}: {reason}")]
+    InvalidLimit {
+        /// The joint.
+        joint: String,
+        /// The attribute: `"lower"`, `"upper"`, `"effort"` or `"velocity"`.
+        attribute: &'static str,
+        /// Its value.
+        value: f64,
+        /// What is required.
+        reason: &'static str,
+    },
+    /// A joint's lower limit is above its upper limit.
+    #[error("joint `{joint}` has invalid limits [{lower}, {upper}]: lower is above upper")]
     InvalidLimits {
         /// The joint.
         joint: String,
@@ -96,7 +144,7 @@ pub enum KinematicsError {
         /// Upper limit.
         upper: f64,
     },
-    /// A geometry has a negative or non-finite size.
+    /// A geometry has a size that is not positive, not finite or above [`crate::MAX_LENGTH_M`].
     #[error("link `{link}` has an invalid geometry: {reason}")]
     InvalidGeometry {
         /// The link.

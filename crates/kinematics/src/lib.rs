@@ -19,6 +19,14 @@
 //! - The root link's frame is the world frame; inertials, dynamics, safety controllers and
 //!   calibration are read by urdf-rs but ignored.
 //! - The movable-joint order is the order of the joints in the URDF document.
+//!
+//! ## Input bounds
+//!
+//! Loading refuses, with a typed [`KinematicsError`] rather than a crash or a silent default:
+//! URDF text over [`MAX_URDF_BYTES`] or nested deeper than [`MAX_URDF_DEPTH`] elements (checked
+//! before parsing); revolute and prismatic joints without `<limit>`; NaN, infinite or negative
+//! limits (`lower <= upper` too); zero or non-finite axes; non-finite origins, and lengths (origin
+//! coordinates, primitive sizes, prismatic limits) beyond [`MAX_LENGTH_M`] in magnitude.
 
 mod error;
 mod fk;
@@ -27,14 +35,17 @@ mod jacobian;
 mod lanes;
 mod limits;
 mod robot;
+mod scan;
 mod trig;
 
 pub use error::{KinematicsError, Result};
 pub use ik::{IkConfig, IkSolution, IkTarget};
 pub use lanes::{Lanes, PoseLanes};
 pub use robot::{
-    Geometry, Joint, JointKind, JointLimits, KUKA_IIWA_URDF, Link, Mimic, Robot, Shape,
+    Geometry, Joint, JointKind, JointLimits, KUKA_IIWA_URDF, Link, MAX_LENGTH_M, Mimic, Robot,
+    Shape,
 };
+pub use scan::{MAX_URDF_BYTES, MAX_URDF_DEPTH};
 
 /// Re-export of the linear-algebra crate used in the API.
 pub use nalgebra;

@@ -6,10 +6,20 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 
 use crate::error::{KinematicsError, Result};
+use crate::scan::{self, LimitAttrs, MAX_URDF_BYTES, Scan, ScannedJoint};
 
 /// The built-in KUKA LBR iiwa 7 description (kinematics of PyBullet's `kuka_iiwa/model.urdf`,
 /// primitive collision shapes).
 pub const KUKA_IIWA_URDF: &str = include_str!("../../../assets/kuka_iiwa/kuka_iiwa.urdf");
+
+/// The largest magnitude of a length accepted from a URDF, m (1 km): each coordinate of a joint
+/// or shape `<origin xyz>`, each primitive dimension, each prismatic position limit.
+///
+/// A link offset or a shape larger than a kilometre is a unit or typing error in any robot
+/// description, and a bound keeps every product and sum in forward kinematics and distance
+/// queries far from overflow (values near `1e308` would otherwise turn into `inf` and NaN
+/// downstream). The collision crate bounds sphere obstacles by the same value.
+pub const MAX_LENGTH_M: f64 = 1.0e3;
 
 /// The kind of a joint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -49,9 +59,10 @@ pub struct JointLimits {
     pub lower: f64,
     /// Upper position limit (rad or m); `+inf` for continuous joints.
     pub upper: f64,
-    /// Velocity limit (rad/s or m/s); `inf` when the URDF gives none.
+    /// Velocity limit (rad/s or m/s); `inf` when the URDF gives none or `0` (read as "no limit",
+    /// as MoveIt does).
     pub velocity: f64,
-    /// Effort limit (N m or N), as in the URDF.
+    /// Effort limit (N m or N), as in the URDF (`0` when omitted in URDF 1.0, `inf` in 1.2).
     pub effort: f64,
 }
 
@@ -197,25 +208,72 @@ impl Robot {
     }
 
     /// Parses a URDF document.
+    ///
+    /// Before parsing, the text is checked against two bounds: at most [`MAX_URDF_BYTES`] bytes
+    /// ([`KinematicsError::UrdfTooLarge`]) and elements nested at most [`MAX_URDF_DEPTH`] levels
+    /// deep, `<robot>` being level 1 ([`KinematicsError::UrdfTooDeep`]); real URDFs nest fewer
+    /// than 10. Then the model is validated as by [`Robot::from_urdf`], and every revolute and
+    /// prismatic joint must have a `<limit>` element ([`KinematicsError::MissingLimit`]) whose
+    /// written attributes are finite ([`KinematicsError::InvalidLimit`]).
+    ///
+    /// [`MAX_URDF_DEPTH`]: crate::MAX_URDF_DEPTH
     pub fn from_urdf_str(urdf: &str) -> Result<Robot> {
-        let parsed = urdf_rs::read_from_string(urdf)?;
-        Robot::from_urdf(&parsed, None)
+        Robot::parse(urdf, None)
     }
 
     /// Reads and parses a URDF file; relative mesh paths resolve against its folder.
+    ///
+    /// The same bounds and checks as [`Robot::from_urdf_str`] apply; a file longer than
+    /// [`MAX_URDF_BYTES`] is refused before it is read.
     pub fn from_urdf_file(path: impl AsRef<Path>) -> Result<Robot> {
+        use std::io::Read;
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| KinematicsError::Io {
+        let io = |source| KinematicsError::Io {
             path: path.to_path_buf(),
             source,
-        })?;
-        let parsed = urdf_rs::read_from_string(&text)?;
-        Robot::from_urdf(&parsed, path.parent().map(Path::to_path_buf))
+        };
+        let file = std::fs::File::open(path).map_err(io)?;
+        let bytes = file.metadata().map_err(io)?.len();
+        if bytes > MAX_URDF_BYTES as u64 {
+            return Err(KinematicsError::UrdfTooLarge {
+                bytes,
+                limit: MAX_URDF_BYTES,
+            });
+        }
+        let mut text = String::new();
+        // `take`: a file that grows while it is read still cannot exceed the bound by much.
+        file.take(MAX_URDF_BYTES as u64 + 1)
+            .read_to_string(&mut text)
+            .map_err(io)?;
+        Robot::parse(&text, path.parent().map(Path::to_path_buf))
+    }
+
+    fn parse(text: &str, source_dir: Option<PathBuf>) -> Result<Robot> {
+        let facts = scan::scan(text)?;
+        let parsed = urdf_rs::read_from_string(text)?;
+        // The scan lists the root's `<joint>` children as urdf-rs does; should the two ever
+        // disagree, the checks fall back to what the parsed document shows.
+        let facts = (facts.joints.len() == parsed.joints.len()).then_some(&facts);
+        build(&parsed, source_dir, facts)
     }
 
     /// Builds the model from an already parsed `urdf_rs::Robot`.
+    ///
+    /// Every value is validated: origins finite with coordinates within [`MAX_LENGTH_M`]
+    /// ([`KinematicsError::NonFiniteValue`], [`KinematicsError::ValueOutOfRange`]), joint axes
+    /// finite and non-zero ([`KinematicsError::ZeroAxis`]), limits finite, `lower <= upper`,
+    /// effort and velocity `>= 0`, prismatic limits within [`MAX_LENGTH_M`]
+    /// ([`KinematicsError::InvalidLimit`], [`KinematicsError::InvalidLimits`]), primitive sizes
+    /// positive and within [`MAX_LENGTH_M`] ([`KinematicsError::InvalidGeometry`]).
+    ///
+    /// The parsed form cannot show what the text left out, so two checks are approximate
+    /// here: a revolute or prismatic joint whose limit equals urdf-rs's default for a missing
+    /// `<limit>` (all zeros) is taken as having none ([`KinematicsError::MissingLimit`]), and an
+    /// infinite effort or velocity is taken as omitted (URDF 1.2), meaning no limit. The
+    /// nesting bound of [`Robot::from_urdf_str`] is the parser's to enforce; prefer that
+    /// function, which applies all of these checks to the text itself.
     pub fn from_urdf(urdf: &urdf_rs::Robot, source_dir: Option<PathBuf>) -> Result<Robot> {
-        build(urdf, source_dir)
+        build(urdf, source_dir, None)
     }
 
     /// The robot's URDF name.
@@ -334,9 +392,29 @@ fn finite3(v: &[f64; 3], element: impl FnOnce() -> String) -> Result<Vector3<f64
     }
 }
 
+/// A finite vector of lengths, each coordinate within [`MAX_LENGTH_M`].
+fn length3(v: &[f64; 3], element: impl Fn() -> String) -> Result<Vector3<f64>> {
+    let out = finite3(v, &element)?;
+    match out.iter().find(|x| x.abs() > MAX_LENGTH_M) {
+        Some(&value) => Err(KinematicsError::ValueOutOfRange {
+            element: element(),
+            value,
+            limit: MAX_LENGTH_M,
+        }),
+        None => Ok(out),
+    }
+}
+
+/// `v / |v|` without overflow or underflow: scaled by its largest coordinate first (`1e200
+/// 1e200 0` has no representable norm); `None` for the zero vector.
+fn unit_axis(v: Vector3<f64>) -> Option<Unit<Vector3<f64>>> {
+    let m = v.amax();
+    (m > 0.0 && m.is_finite()).then(|| Unit::new_normalize(v / m))
+}
+
 fn pose(p: &urdf_rs::Pose, element: impl Fn() -> String) -> Result<Isometry3<f64>> {
-    let xyz = finite3(&p.xyz.0, &element)?;
-    let rpy = finite3(&p.rpy.0, &element)?;
+    let xyz = length3(&p.xyz.0, || format!("the origin xyz of {}", element()))?;
+    let rpy = finite3(&p.rpy.0, || format!("the origin rpy of {}", element()))?;
     // URDF rpy: fixed axes x, y, z, i.e. R = Rz(yaw) Ry(pitch) Rx(roll).
     Ok(Isometry3::from_parts(
         Translation3::from(xyz),
@@ -350,10 +428,12 @@ fn geometry(g: &urdf_rs::Geometry, link: &str) -> Result<Geometry> {
         reason,
     };
     let size = |name: &str, v: f64| {
-        if v.is_finite() && v >= 0.0 {
+        if v.is_finite() && v > 0.0 && v <= MAX_LENGTH_M {
             Ok(v)
         } else {
-            Err(bad(format!("{name} = {v}")))
+            Err(bad(format!(
+                "{name} = {v}; sizes must be positive, finite and at most {MAX_LENGTH_M} m"
+            )))
         }
     };
     Ok(match g {
@@ -388,19 +468,26 @@ fn geometry(g: &urdf_rs::Geometry, link: &str) -> Result<Geometry> {
 fn shapes<'a>(
     items: impl Iterator<Item = (&'a Option<String>, &'a urdf_rs::Pose, &'a urdf_rs::Geometry)>,
     link: &str,
+    what: &str,
 ) -> Result<Vec<Shape>> {
     items
         .map(|(name, origin, g)| {
             Ok(Shape {
                 name: name.clone(),
-                link_from_shape: pose(origin, || format!("a shape origin of link `{link}`"))?,
+                link_from_shape: pose(origin, || format!("a {what} shape of link `{link}`"))?,
                 geometry: geometry(g, link)?,
             })
         })
         .collect()
 }
 
-fn build(urdf: &urdf_rs::Robot, source_dir: Option<PathBuf>) -> Result<Robot> {
+/// `facts`: what [`scan::scan`] saw of the text, one entry per joint of `urdf` (`None` when
+/// only the parsed form is known).
+fn build(
+    urdf: &urdf_rs::Robot,
+    source_dir: Option<PathBuf>,
+    facts: Option<&Scan>,
+) -> Result<Robot> {
     if urdf.links.is_empty() {
         return Err(KinematicsError::NoLinks);
     }
@@ -493,8 +580,8 @@ fn build(urdf: &urdf_rs::Robot, source_dir: Option<PathBuf>) -> Result<Robot> {
     for (ji, j) in urdf.joints.iter().enumerate() {
         let kind = joint_kind(j)?;
         let element = || format!("joint `{}`", j.name);
-        let axis_v = finite3(&j.axis.xyz.0, element)?;
-        let axis = match Unit::try_new(axis_v, 1e-12) {
+        let axis_v = finite3(&j.axis.xyz.0, || format!("the axis of joint `{}`", j.name))?;
+        let axis = match unit_axis(axis_v) {
             Some(a) => a,
             None if kind == JointKind::Fixed => Vector3::x_axis(),
             None => {
@@ -503,7 +590,7 @@ fn build(urdf: &urdf_rs::Robot, source_dir: Option<PathBuf>) -> Result<Robot> {
                 });
             }
         };
-        let limits = joint_limits(j, kind)?;
+        let limits = joint_limits(j, kind, facts.map(|f| f.joints[ji]))?;
         let mimic = match (&j.mimic, kind.is_movable()) {
             (Some(m), true) => {
                 let leader_doc = *doc_joint.get(m.joint.as_str()).ok_or_else(|| {
@@ -559,10 +646,12 @@ fn build(urdf: &urdf_rs::Robot, source_dir: Option<PathBuf>) -> Result<Robot> {
                     .iter()
                     .map(|c| (&c.name, &c.origin, &c.geometry)),
                 &l.name,
+                "collision",
             )?,
             visuals: shapes(
                 l.visual.iter().map(|v| (&v.name, &v.origin, &v.geometry)),
                 &l.name,
+                "visual",
             )?,
         });
     }
@@ -647,35 +736,112 @@ fn joint_kind(j: &urdf_rs::Joint) -> Result<JointKind> {
     }
 }
 
-fn joint_limits(j: &urdf_rs::Joint, kind: JointKind) -> Result<JointLimits> {
+/// The joint's limits, validated. `raw`: what the text showed of its `<limit>` (see
+/// [`Robot::from_urdf`] for what is assumed without it).
+fn joint_limits(
+    j: &urdf_rs::Joint,
+    kind: JointKind,
+    raw: Option<ScannedJoint>,
+) -> Result<JointLimits> {
     let l = &j.limit;
-    let velocity = if l.velocity > 0.0 {
-        l.velocity
+    let bounded = matches!(kind, JointKind::Revolute | JointKind::Prismatic);
+    let limit = match raw {
+        Some(r) => r.limit,
+        // urdf-rs gives a missing `<limit>` its default, all zeros; infinite values are what it
+        // writes for omitted attributes of URDF 1.2.
+        None => (*l != urdf_rs::JointLimit::default()).then_some(LimitAttrs {
+            lower: l.lower != f64::NEG_INFINITY,
+            upper: l.upper != f64::INFINITY,
+            effort: l.effort != f64::INFINITY,
+            velocity: l.velocity != f64::INFINITY,
+        }),
+    };
+    let kind_name = if kind == JointKind::Prismatic {
+        "prismatic"
     } else {
-        f64::INFINITY
+        "revolute"
     };
-    let effort = l.effort;
-    let (lower, upper) = match kind {
-        JointKind::Continuous | JointKind::Fixed => (f64::NEG_INFINITY, f64::INFINITY),
-        JointKind::Revolute | JointKind::Prismatic => (l.lower, l.upper),
-    };
-    let ok = match kind {
-        JointKind::Revolute | JointKind::Prismatic => {
-            lower.is_finite() && upper.is_finite() && lower <= upper
-        }
-        _ => true,
-    };
-    if !ok || velocity.is_nan() {
-        return Err(KinematicsError::InvalidLimits {
-            joint: j.name.clone(),
-            lower,
-            upper,
+    if kind == JointKind::Fixed {
+        return Ok(JointLimits {
+            lower: f64::NEG_INFINITY,
+            upper: f64::INFINITY,
+            velocity: f64::INFINITY,
+            effort: 0.0,
         });
     }
+    let Some(written) = limit else {
+        if bounded {
+            return Err(KinematicsError::MissingLimit {
+                joint: j.name.clone(),
+                kind: kind_name,
+            });
+        }
+        // A continuous joint without `<limit>`.
+        return Ok(JointLimits {
+            lower: f64::NEG_INFINITY,
+            upper: f64::INFINITY,
+            velocity: f64::INFINITY,
+            effort: l.effort,
+        });
+    };
+    let invalid = |attribute, value, reason| KinematicsError::InvalidLimit {
+        joint: j.name.clone(),
+        attribute,
+        value,
+        reason,
+    };
+    // Every number written must be finite; effort and velocity are magnitudes.
+    for (attribute, value, is_written, magnitude) in [
+        ("lower", l.lower, written.lower, false),
+        ("upper", l.upper, written.upper, false),
+        ("effort", l.effort, written.effort, true),
+        ("velocity", l.velocity, written.velocity, true),
+    ] {
+        if value.is_nan() || (is_written && !value.is_finite()) {
+            return Err(invalid(attribute, value, "must be a finite number"));
+        }
+        if magnitude && value < 0.0 {
+            return Err(invalid(attribute, value, "must be >= 0"));
+        }
+    }
+    let (lower, upper) = if bounded {
+        for (attribute, value) in [("lower", l.lower), ("upper", l.upper)] {
+            if !value.is_finite() {
+                // Omitted in URDF 1.2, which reads as unbounded.
+                return Err(invalid(
+                    attribute,
+                    value,
+                    "revolute and prismatic joints need finite position limits (a continuous joint has none)",
+                ));
+            }
+            if kind == JointKind::Prismatic && value.abs() > MAX_LENGTH_M {
+                return Err(invalid(
+                    attribute,
+                    value,
+                    "prismatic limits must be within MAX_LENGTH_M (1000 m)",
+                ));
+            }
+        }
+        if l.lower > l.upper {
+            return Err(KinematicsError::InvalidLimits {
+                joint: j.name.clone(),
+                lower: l.lower,
+                upper: l.upper,
+            });
+        }
+        (l.lower, l.upper)
+    } else {
+        (f64::NEG_INFINITY, f64::INFINITY)
+    };
     Ok(JointLimits {
         lower,
         upper,
-        velocity,
-        effort,
+        // 0 reads as "no limit"; infinite only where omitted (URDF 1.2).
+        velocity: if l.velocity > 0.0 {
+            l.velocity
+        } else {
+            f64::INFINITY
+        },
+        effort: l.effort,
     })
 }

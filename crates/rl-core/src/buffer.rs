@@ -363,8 +363,7 @@ impl ReplayBuffer {
         }
         let mut h = vec![0u8; n];
         r.read_exact(&mut h).map_err(|e| Error::io(path, e))?;
-        let h: Header = serde_json::from_slice(&h)?;
-        let mut buf = Self::new(h.obs_dim, h.act_dim, h.capacity)?;
+        let h: Header = serde_json::from_slice(&h).map_err(|e| bad(format!("header: {e}")))?;
         if h.len > h.capacity
             || h.pos >= h.capacity.max(1)
             || (h.len < h.capacity && h.pos != h.len)
@@ -374,6 +373,27 @@ impl ReplayBuffer {
                 h.len, h.pos, h.capacity
             )));
         }
+        // The header's sizes must account for the file exactly before anything is allocated.
+        let row = h
+            .obs_dim
+            .checked_mul(2)
+            .and_then(|x| x.checked_add(h.act_dim)?.checked_add(2));
+        let expected = row
+            .and_then(|r| r.checked_mul(h.len)?.checked_mul(4))
+            .and_then(|b| b.checked_add(16 + n));
+        let actual = std::fs::metadata(path)
+            .map_err(|e| Error::io(path, e))?
+            .len();
+        if expected.map(|e| e as u64) != Some(actual) {
+            return Err(bad(format!(
+                "{actual} bytes, but the header (len {}, obs_dim {}, act_dim {}) needs {}",
+                h.len,
+                h.obs_dim,
+                h.act_dim,
+                expected.map_or("more than memory holds".to_string(), |e| e.to_string())
+            )));
+        }
+        let mut buf = Self::new(h.obs_dim, h.act_dim, h.capacity)?;
         let mut read = |count: usize| -> Result<Vec<f32>> {
             let mut out = Vec::with_capacity(count);
             let mut bytes = vec![0u8; 4 << 16];
@@ -396,6 +416,17 @@ impl ReplayBuffer {
         buf.rewards = read(h.len)?;
         buf.next_obs = read(h.len * h.obs_dim)?;
         buf.terminated = read(h.len)?;
+        for (what, v) in [
+            ("observation", &buf.obs),
+            ("action", &buf.actions),
+            ("reward", &buf.rewards),
+            ("next observation", &buf.next_obs),
+            ("terminated flag", &buf.terminated),
+        ] {
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(bad(format!("{what} value {i} is not finite")));
+            }
+        }
         buf.len = h.len;
         buf.pos = h.pos;
         Ok(buf)

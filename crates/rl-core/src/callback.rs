@@ -118,7 +118,7 @@ impl<E: Environment> EvalCallback<E> {
 
 impl<E: Environment> Callback for EvalCallback<E> {
     fn on_step(&mut self, step: &StepInfo<'_>, run: &TrainerView<'_>) -> Result<Control> {
-        if self.every_steps == 0 || step.num_timesteps % self.every_steps != 0 {
+        if self.every_steps == 0 || !step.num_timesteps.is_multiple_of(self.every_steps) {
             return Ok(Control::Continue);
         }
         let r = evaluate(
@@ -173,7 +173,7 @@ impl CheckpointCallback {
 
 impl Callback for CheckpointCallback {
     fn on_step(&mut self, step: &StepInfo<'_>, run: &TrainerView<'_>) -> Result<Control> {
-        if self.every_steps > 0 && step.num_timesteps % self.every_steps == 0 {
+        if self.every_steps > 0 && step.num_timesteps.is_multiple_of(self.every_steps) {
             run.save_checkpoint(&self.dir.join("latest"), self.with_buffer)?;
             if self.keep_all {
                 run.save_checkpoint(

@@ -1,13 +1,13 @@
-//! Atomic file writing and safetensors / JSON helpers for checkpoints.
+//! Atomic file writing, safetensors / JSON helpers and checksummed folders for checkpoints.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use candle_core::{Device, Tensor};
 use candle_nn::VarMap;
-use serde::Serialize;
 use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
 
 use crate::{Error, Result};
 
@@ -43,10 +43,144 @@ pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
     write_atomic(path, |w| w.write_all(&bytes))
 }
 
-/// Reads JSON from `path`.
+/// Reads JSON from `path`; errors name the file.
 pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    Ok(serde_json::from_slice(&bytes)?)
+    serde_json::from_slice(&bytes).map_err(|source| Error::JsonFile {
+        path: path.into(),
+        source,
+    })
+}
+
+/// The file in a checkpoint or model folder that lists every other file with its size and
+/// CRC-32, written last and checked by [`verify_manifest`] before anything is loaded.
+pub const MANIFEST: &str = "manifest.json";
+
+/// One file's size and checksum.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FileSum {
+    /// Length, bytes.
+    pub bytes: u64,
+    /// CRC-32 (IEEE) of the contents.
+    pub crc32: u32,
+}
+
+impl FileSum {
+    /// The size and checksum of `bytes`.
+    pub fn of(bytes: &[u8]) -> Self {
+        FileSum {
+            bytes: bytes.len() as u64,
+            crc32: crc32fast::hash(bytes),
+        }
+    }
+
+    /// The size and checksum of the file at `path`.
+    pub fn of_file(path: &Path) -> Result<Self> {
+        let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        let mut h = crc32fast::Hasher::new();
+        let mut buf = vec![0u8; 1 << 20];
+        let mut bytes = 0u64;
+        loop {
+            let n = std::io::Read::read(&mut f, &mut buf).map_err(|e| Error::io(path, e))?;
+            if n == 0 {
+                break;
+            }
+            h.update(&buf[..n]);
+            bytes += n as u64;
+        }
+        Ok(FileSum {
+            bytes,
+            crc32: h.finalize(),
+        })
+    }
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Manifest {
+    format: String,
+    /// Path relative to the folder (`/`-separated) to its sum.
+    files: BTreeMap<String, FileSum>,
+}
+
+const MANIFEST_FORMAT: &str = "veer manifest v1";
+
+/// Every regular file under `dir` (recursively) but the manifest, by relative path.
+fn folder_files(dir: &Path) -> Result<BTreeMap<String, PathBuf>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![(dir.to_path_buf(), String::new())];
+    while let Some((d, rel)) = stack.pop() {
+        for e in std::fs::read_dir(&d).map_err(|e| Error::io(&d, e))? {
+            let e = e.map_err(|e| Error::io(&d, e))?;
+            let name = e.file_name().to_string_lossy().into_owned();
+            let path = e.path();
+            let rel = if rel.is_empty() {
+                name
+            } else {
+                format!("{rel}/{name}")
+            };
+            let kind = e.file_type().map_err(|e| Error::io(&path, e))?;
+            if kind.is_dir() {
+                stack.push((path, rel));
+            } else if rel != MANIFEST {
+                out.insert(rel, path);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Writes [`MANIFEST`] into `dir`: the size and CRC-32 of every other file under it.
+pub fn write_manifest(dir: &Path) -> Result<()> {
+    let files = folder_files(dir)?
+        .into_iter()
+        .map(|(rel, path)| Ok((rel, FileSum::of_file(&path)?)))
+        .collect::<Result<_>>()?;
+    let m = Manifest {
+        format: MANIFEST_FORMAT.into(),
+        files,
+    };
+    write_json(&dir.join(MANIFEST), &m)
+}
+
+/// Checks `dir` against its [`MANIFEST`]: every listed file present with its size and CRC-32,
+/// and no other file. A folder without a manifest, or with any difference, is a
+/// [`Error::BadCheckpoint`] naming the file.
+pub fn verify_manifest(dir: &Path) -> Result<()> {
+    let bad = |path: PathBuf, reason: String| Error::BadCheckpoint { path, reason };
+    let mpath = dir.join(MANIFEST);
+    if !mpath.is_file() {
+        return Err(bad(
+            mpath,
+            "missing: the folder has no checksums (incomplete, or written by an older veer)".into(),
+        ));
+    }
+    let m: Manifest = read_json(&mpath)?;
+    if m.format != MANIFEST_FORMAT {
+        return Err(bad(mpath, format!("unknown format {:?}", m.format)));
+    }
+    let present = folder_files(dir)?;
+    for (rel, sum) in &m.files {
+        let path = dir.join(rel);
+        if !present.contains_key(rel) {
+            return Err(bad(path, "listed in the manifest but missing".into()));
+        }
+        let got = FileSum::of_file(&path)?;
+        if got != *sum {
+            return Err(bad(
+                path,
+                format!(
+                    "damaged: {} bytes with CRC-32 {:08x}, the manifest says {} bytes with {:08x}",
+                    got.bytes, got.crc32, sum.bytes, sum.crc32
+                ),
+            ));
+        }
+    }
+    if let Some(rel) = present.keys().find(|k| !m.files.contains_key(*k)) {
+        return Err(bad(dir.join(rel), "not listed in the manifest".into()));
+    }
+    Ok(())
 }
 
 /// Writes named tensors as a safetensors file, atomically.
@@ -67,7 +201,10 @@ pub fn load_tensors(path: &Path, device: &Device) -> Result<HashMap<String, Tens
             reason: "file not found".into(),
         });
     }
-    Ok(candle_core::safetensors::load(path, device)?)
+    candle_core::safetensors::load(path, device).map_err(|e| Error::BadCheckpoint {
+        path: path.into(),
+        reason: e.to_string(),
+    })
 }
 
 /// Writes the variables of `varmap` to a safetensors file, atomically.

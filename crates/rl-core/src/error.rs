@@ -74,6 +74,30 @@ pub enum Error {
     /// JSON (de)serialisation failed.
     #[error(transparent)]
     Json(#[from] serde_json::Error),
+    /// A JSON file could not be parsed.
+    #[error("{path}: {source}")]
+    JsonFile {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The cause.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// The policy produced a non-finite action: training diverged (a learning rate too high, or
+    /// non-finite values in what it learned from).
+    #[error(
+        "the policy's action[{index}] is not finite at step {step}: training diverged (check the learning rates and the replay buffer)"
+    )]
+    Diverged {
+        /// Environment steps taken when it happened.
+        step: u64,
+        /// First non-finite component.
+        index: usize,
+    },
+    /// A training callback failed (logging, evaluation, checkpointing); its own error says
+    /// where.
+    #[error("{0}")]
+    Callback(#[source] Box<dyn std::error::Error + Send + Sync + 'static>),
     /// An I/O error, with the path involved.
     #[error("I/O error on {path}: {source}")]
     Io {
@@ -89,6 +113,11 @@ impl Error {
     /// Wraps an environment's own error.
     pub fn environment<E: std::error::Error + Send + Sync + 'static>(e: E) -> Self {
         Error::Environment(Box::new(e))
+    }
+
+    /// Wraps a callback's own error.
+    pub fn callback<E: std::error::Error + Send + Sync + 'static>(e: E) -> Self {
+        Error::Callback(Box::new(e))
     }
 
     /// An I/O error on `path`.

@@ -40,7 +40,7 @@ impl Slot {
             let mut spins = 0u32;
             while self.state.load(Ordering::Acquire) != POSTED {
                 spins = spins.wrapping_add(1);
-                if spins % 64 != 0 || start.elapsed() < SPIN {
+                if !spins.is_multiple_of(64) || start.elapsed() < SPIN {
                     std::hint::spin_loop();
                 } else {
                     // A park token left by `run` makes this return at once: no wake-up is lost.
@@ -114,7 +114,7 @@ pub(crate) fn run(parts: usize, f: &(dyn Fn(usize) + Sync)) {
             match slot.state.load(Ordering::Acquire) {
                 POSTED => {
                     spins = spins.wrapping_add(1);
-                    if spins % 1024 == 0 {
+                    if spins.is_multiple_of(1024) {
                         std::thread::yield_now();
                     } else {
                         std::hint::spin_loop();

@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::callback::{Callback, Control, EpisodeEnd, StepInfo};
-use crate::checkpoint::{read_json, write_json};
+use crate::checkpoint::{read_json, verify_manifest, write_atomic, write_json, write_manifest};
 use crate::{Batch, Environment, Error, Policy, ReplayBuffer, Result};
 
 /// A seeded generator for the named sub-stream `stream` of the master `seed` (ChaCha8 streams).
@@ -161,6 +161,15 @@ pub type Teacher<'a, E> = dyn FnMut(&mut E, &[f32], &mut [f32]) -> Result<()> + 
 /// The file of the demonstrations in a checkpoint.
 const DEMOS_BIN: &str = "demos.bin";
 
+/// The files a checkpoint's trainer writes at its top level (extras may not take these names).
+const TRAINER_FILES: [&str; 5] = [
+    "trainer.json",
+    "replay.bin",
+    DEMOS_BIN,
+    "agent",
+    crate::checkpoint::MANIFEST,
+];
+
 /// What [`OffPolicyTrainer::collect_demonstrations`] gathered.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DemoSummary {
@@ -217,6 +226,18 @@ impl TrainerView<'_> {
         self.trainer.save_checkpoint(self.agent, dir, with_buffer)
     }
 
+    /// Writes a checkpoint into `dir` with extra files (name, contents) of the caller's, under
+    /// the checkpoint's checksums (see [`OffPolicyTrainer::save_checkpoint_with`]).
+    pub fn save_checkpoint_with(
+        &self,
+        dir: &Path,
+        with_buffer: bool,
+        extras: &[(&str, &[u8])],
+    ) -> Result<()> {
+        self.trainer
+            .save_checkpoint_with(self.agent, dir, with_buffer, extras)
+    }
+
     /// Counters and random streams.
     pub fn state(&self) -> &TrainState {
         &self.trainer.state
@@ -245,13 +266,27 @@ impl OffPolicyTrainer {
 
     /// Writes a checkpoint into the directory `dir`: the agent's files under `dir/agent/`,
     /// `dir/trainer.json` (loop config, counters, random-stream states, the current episode's
-    /// seed and actions) and, with `with_buffer`, `dir/replay.bin`. The checkpoint is built in
-    /// `dir.tmp` and renamed into place, so `dir` always holds a complete checkpoint.
+    /// seed and actions), with `with_buffer` `dir/replay.bin`, and last the
+    /// [`MANIFEST`](crate::checkpoint::MANIFEST) of every file's size and CRC-32, which loading
+    /// checks. The checkpoint is built in `dir.tmp` and renamed into place, so `dir` always
+    /// holds a complete checkpoint.
     pub fn save_checkpoint(
         &self,
         agent: &dyn OffPolicyAgent,
         dir: &Path,
         with_buffer: bool,
+    ) -> Result<()> {
+        self.save_checkpoint_with(agent, dir, with_buffer, &[])
+    }
+
+    /// [`OffPolicyTrainer::save_checkpoint`] with extra files of the caller's (name in `dir`,
+    /// contents), written before the manifest so that loading checks them too.
+    pub fn save_checkpoint_with(
+        &self,
+        agent: &dyn OffPolicyAgent,
+        dir: &Path,
+        with_buffer: bool,
+        extras: &[(&str, &[u8])],
     ) -> Result<()> {
         let mut tmp_name = dir
             .file_name()
@@ -279,6 +314,16 @@ impl OffPolicyTrainer {
             has_demos: demos.is_some(),
         };
         write_json(&tmp.join("trainer.json"), &file)?;
+        for (name, bytes) in extras {
+            if name.is_empty() || name.contains(['/', '\\']) || TRAINER_FILES.contains(name) {
+                return Err(Error::InvalidConfig {
+                    field: "checkpoint extra file",
+                    reason: format!("{name:?} is not a free file name in a checkpoint"),
+                });
+            }
+            write_atomic(&tmp.join(name), |w| w.write_all(bytes))?;
+        }
+        write_manifest(&tmp)?;
         if dir.exists() {
             let mut old_name = dir
                 .file_name()
@@ -302,6 +347,7 @@ impl OffPolicyTrainer {
     /// returns the trainer. Without a saved buffer the run continues with an empty buffer (not
     /// bit-identical to an uninterrupted run).
     pub fn load_checkpoint(agent: &mut dyn OffPolicyAgent, dir: &Path) -> Result<Self> {
+        verify_manifest(dir)?;
         agent.load_model(&dir.join("agent"))?;
         let file: TrainerFile = read_json(&dir.join("trainer.json"))?;
         let buffer = if file.has_buffer {
@@ -321,13 +367,63 @@ impl OffPolicyTrainer {
             });
         };
         let demos = Self::load_demos(dir, &file, &buffer)?;
-        Ok(Self {
+        let trainer = Self {
             config: file.config,
             buffer,
             state: file.state,
             demos,
             batch: Batch::default(),
-        })
+        };
+        trainer.check_counters(dir, true)?;
+        Ok(trainer)
+    }
+
+    /// The counters agree with each other and with the buffer: `num_updates` is what the loop
+    /// takes in `num_timesteps` steps, the buffer holds the last `num_timesteps` transitions (up
+    /// to its capacity), the current episode's actions fill its steps.
+    fn check_counters(&self, dir: &Path, with_buffer: bool) -> Result<()> {
+        let (c, s) = (&self.config, &self.state);
+        let bad = |reason: String| {
+            Err(Error::BadCheckpoint {
+                path: dir.join("trainer.json"),
+                reason,
+            })
+        };
+        let n = s.num_timesteps;
+        let rounds = (n / c.train_freq).saturating_sub(c.learning_starts / c.train_freq);
+        let updates = if n > c.learning_starts {
+            rounds * c.gradient_steps
+        } else {
+            0
+        };
+        if s.num_updates != updates {
+            return bad(format!(
+                "num_updates {} does not follow from num_timesteps {n} (expected {updates})",
+                s.num_updates
+            ));
+        }
+        let held = n.min(self.buffer.capacity() as u64);
+        if with_buffer && self.buffer.len() as u64 != held {
+            return bad(format!(
+                "num_timesteps {n} but the replay buffer holds {} transitions (expected {held})",
+                self.buffer.len()
+            ));
+        }
+        let act = self.buffer.act_dim() as u64;
+        if s.in_episode && s.episode_actions.len() as u64 != s.episode_length * act {
+            return bad(format!(
+                "the current episode has {} steps but {} action values",
+                s.episode_length,
+                s.episode_actions.len()
+            ));
+        }
+        if s.episode_length > n {
+            return bad(format!(
+                "episode_length {} exceeds num_timesteps {n}",
+                s.episode_length
+            ));
+        }
+        Ok(())
     }
 
     /// The checkpoint's demonstrations, if it has any (of the replay buffer's dimensions).
@@ -357,19 +453,22 @@ impl OffPolicyTrainer {
         obs_dim: usize,
         act_dim: usize,
     ) -> Result<Self> {
+        verify_manifest(dir)?;
         let file: TrainerFile = read_json(&dir.join("trainer.json"))?;
         if file.has_buffer {
             return Self::load_checkpoint(agent, dir);
         }
         agent.load_model(&dir.join("agent"))?;
         let buffer = ReplayBuffer::new(obs_dim, act_dim, file.config.buffer_size)?;
-        Ok(Self {
+        let trainer = Self {
             config: file.config,
             buffer,
             state: file.state,
             demos: None,
             batch: Batch::default(),
-        })
+        };
+        trainer.check_counters(dir, false)?;
+        Ok(trainer)
     }
 
     /// The environment's spaces have the buffer's dimensions.
@@ -455,7 +554,7 @@ impl OffPolicyTrainer {
         let mut obs = env
             .reset(Some(self.state.episode_seed))
             .map_err(Error::environment)?;
-        if act_dim == 0 || self.state.episode_actions.len() % act_dim != 0 {
+        if act_dim == 0 || !self.state.episode_actions.len().is_multiple_of(act_dim) {
             return Err(Error::BadCheckpoint {
                 path: "trainer.json".into(),
                 reason: "episode actions do not match the action space".into(),
@@ -516,6 +615,12 @@ impl OffPolicyTrainer {
             } else {
                 agent.explore(&obs, &mut self.state.rng_action)?
             };
+            if let Some(index) = a_scaled.iter().position(|x| !x.is_finite()) {
+                return Err(Error::Diverged {
+                    step: self.state.num_timesteps,
+                    index,
+                });
+            }
             act_space.unscale_into(&a_scaled, &mut a_env);
             let step = env.step(&a_env).map_err(Error::environment)?;
             self.buffer.push(
@@ -536,7 +641,7 @@ impl OffPolicyTrainer {
 
             let mut update_metrics: Option<Vec<(&'static str, f64)>> = None;
             if s.num_timesteps > self.config.learning_starts
-                && s.num_timesteps % self.config.train_freq == 0
+                && s.num_timesteps.is_multiple_of(self.config.train_freq)
             {
                 for _ in 0..self.config.gradient_steps {
                     match &self.demos {
@@ -556,7 +661,10 @@ impl OffPolicyTrainer {
                     let m = agent.update(&self.batch, &mut self.state.rng_update)?;
                     self.state.num_updates += 1;
                     if self.config.log_interval_updates > 0
-                        && self.state.num_updates % self.config.log_interval_updates == 0
+                        && self
+                            .state
+                            .num_updates
+                            .is_multiple_of(self.config.log_interval_updates)
                     {
                         let mut m = m;
                         let dt = sps_t0.elapsed().as_secs_f64();

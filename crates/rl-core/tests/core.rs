@@ -440,3 +440,66 @@ fn mixed_sampling_takes_the_share_and_marks_demo_rows() {
             .is_err()
     );
 }
+
+/// An agent whose networks have diverged: every exploratory action is NaN.
+struct Diverged;
+
+impl veer_rl::Policy for Diverged {
+    fn act(
+        &self,
+        _obs: &[f32],
+        _deterministic: bool,
+        _rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> veer_rl::Result<Vec<f32>> {
+        Ok(vec![f32::NAN])
+    }
+}
+
+impl veer_rl::OffPolicyAgent for Diverged {
+    fn explore(
+        &self,
+        _obs: &[f32],
+        _rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> veer_rl::Result<Vec<f32>> {
+        Ok(vec![f32::NAN])
+    }
+    fn update(
+        &mut self,
+        _batch: &veer_rl::Batch,
+        _rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> veer_rl::Result<Vec<(&'static str, f64)>> {
+        Ok(Vec::new())
+    }
+    fn save_model(&self, _dir: &std::path::Path) -> veer_rl::Result<()> {
+        Ok(())
+    }
+    fn load_model(&mut self, _dir: &std::path::Path) -> veer_rl::Result<()> {
+        Ok(())
+    }
+}
+
+/// A diverged policy stops training with an error that says so at the step it happened, not
+/// with one that blames the environment.
+#[test]
+fn divergence_is_reported_as_such() {
+    let mut env = veer_rl::ToyReach::default();
+    let config = veer_rl::LoopConfig {
+        seed: 0,
+        learning_starts: 10,
+        batch_size: 4,
+        train_freq: 1,
+        gradient_steps: 1,
+        buffer_size: 100,
+        log_interval_updates: 0,
+        demo_batch_share: None,
+    };
+    let mut trainer = veer_rl::OffPolicyTrainer::new(config, 1, 1).unwrap();
+    let e = trainer
+        .learn(&mut Diverged, &mut env, 50, &mut [])
+        .unwrap_err();
+    assert!(
+        matches!(e, veer_rl::Error::Diverged { step: 10, index: 0 }),
+        "{e:?}"
+    );
+    assert!(!e.to_string().contains("environment"), "{e}");
+}

@@ -88,8 +88,12 @@ impl DdpgConfig {
         }
     }
 
-    fn validate(&self) -> Result<()> {
+    /// Checks every field (`InvalidConfig` names the first bad one).
+    pub fn validate(&self) -> Result<()> {
         let bad = |field: &'static str, reason: String| Err(Error::InvalidConfig { field, reason });
+        if self.batch_size == 0 || self.train_freq == 0 {
+            return bad("batch_size/train_freq", "must be at least 1".into());
+        }
         self.demo.validate()?;
         if !(0.0..=1.0).contains(&self.gamma) {
             return bad("gamma", format!("{} is outside [0, 1]", self.gamma));
@@ -500,6 +504,7 @@ impl Ddpg {
     /// Loads an agent saved with [`Ddpg::save`] or [`Ddpg::save_checkpoint`] onto `device`.
     pub fn load(dir: impl AsRef<Path>, device: &Device) -> Result<Self> {
         let dir = dir.as_ref();
+        veer_rl::checkpoint::verify_manifest(dir)?;
         let m: ModelFile = read_json(&dir.join("agent").join("config.json"))?;
         let mut d = Self::new(m.config, &m.observation_space, &m.action_space, device)?;
         d.trainer = OffPolicyTrainer::load_checkpoint_with_dims(

@@ -453,7 +453,10 @@ impl SacNets {
         out.push((names::ACTOR_LOSS, actor_loss.to_scalar::<f32>()? as f64));
 
         self.n_updates += 1;
-        if self.n_updates % self.config.target_update_interval == 0 {
+        if self
+            .n_updates
+            .is_multiple_of(self.config.target_update_interval)
+        {
             soft_update(&self.target_pairs, self.config.tau)?;
         }
         Ok(out)
@@ -665,6 +668,7 @@ impl Sac {
     /// Loads an agent saved with [`Sac::save`] or [`Sac::save_checkpoint`] onto `device`.
     pub fn load(dir: impl AsRef<Path>, device: &Device) -> Result<Self> {
         let dir = dir.as_ref();
+        veer_rl::checkpoint::verify_manifest(dir)?;
         let m: ModelFile = read_json(&dir.join("agent").join("config.json"))?;
         let mut sac = Self::new(m.config, &m.observation_space, &m.action_space, device)?;
         sac.trainer = OffPolicyTrainer::load_checkpoint_with_dims(

@@ -99,7 +99,8 @@ impl SacConfig {
         }
     }
 
-    pub(crate) fn validate(&self) -> veer_rl::Result<()> {
+    /// Checks every field (`InvalidConfig` names the first bad one).
+    pub fn validate(&self) -> veer_rl::Result<()> {
         let bad = |field: &'static str, reason: String| {
             Err(veer_rl::Error::InvalidConfig { field, reason })
         };
@@ -126,6 +127,23 @@ impl SacConfig {
                 "net_arch",
                 format!("{:?} needs at least one positive width", self.net_arch),
             );
+        }
+        if !(self.log_std_min.is_finite()
+            && self.log_std_max.is_finite()
+            && self.log_std_min < self.log_std_max)
+        {
+            return bad(
+                "log_std_min/log_std_max",
+                format!(
+                    "[{}, {}] must be finite with min < max",
+                    self.log_std_min, self.log_std_max
+                ),
+            );
+        }
+        if let Some(t) = self.target_entropy
+            && !t.is_finite()
+        {
+            return bad("target_entropy", format!("{t} must be finite"));
         }
         self.demo.validate()?;
         match self.ent_coef {

@@ -464,3 +464,119 @@ fn behaviour_cloning_imitates_the_teacher() {
         "mean |a - teacher|: {with} with cloning, {without} without"
     );
 }
+
+/// A checkpoint is loaded only whole and unaltered: each fault below, written over a good
+/// checkpoint, is an error that names the damaged file, and never a silently different run.
+#[test]
+fn damaged_or_edited_checkpoints_are_refused() {
+    let mut env = ToyReach::default();
+    let mut sac = Sac::new(
+        small(5),
+        env.observation_space(),
+        env.action_space(),
+        &Device::Cpu,
+    )
+    .unwrap();
+    sac.learn(&mut env, 215, &mut []).unwrap();
+    let good = tmpdir("damaged-good");
+    sac.save_checkpoint(&good, true).unwrap();
+    Sac::load(&good, &Device::Cpu).unwrap();
+
+    let copy = |name: &str| {
+        let d = tmpdir(name);
+        std::fs::create_dir_all(d.join("agent")).unwrap();
+        for e in walk(&good) {
+            let rel = e.strip_prefix(&good).unwrap();
+            std::fs::copy(&e, d.join(rel)).unwrap();
+        }
+        d
+    };
+    fn walk(d: &std::path::Path) -> Vec<std::path::PathBuf> {
+        let mut out = Vec::new();
+        for e in std::fs::read_dir(d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                out.extend(walk(&p));
+            } else {
+                out.push(p);
+            }
+        }
+        out
+    }
+    let load_err = |d: &std::path::Path| match Sac::load(d, &Device::Cpu) {
+        Ok(_) => panic!("{} loaded", d.display()),
+        Err(e) => e.to_string(),
+    };
+    // Rewrites the manifest, as a forger would: the consistency checks must still catch it.
+    let reseal = |d: &std::path::Path| veer_rl::checkpoint::write_manifest(d).unwrap();
+
+    // A flipped byte in the actor's weights.
+    let d = copy("damaged-weights");
+    let p = d.join("agent").join("actor.safetensors");
+    let mut b = std::fs::read(&p).unwrap();
+    let i = b.len() - 3;
+    b[i] ^= 0x40;
+    std::fs::write(&p, b).unwrap();
+    let e = load_err(&d);
+    assert!(
+        e.contains("actor.safetensors") && e.contains("damaged"),
+        "{e}"
+    );
+
+    // An edited step count, checksums redone.
+    let d = copy("damaged-steps");
+    let p = d.join("trainer.json");
+    let t = std::fs::read_to_string(&p).unwrap();
+    let t = t.replacen("\"num_timesteps\": 215", "\"num_timesteps\": 120", 1);
+    assert!(t.contains("\"num_timesteps\": 120"));
+    std::fs::write(&p, t).unwrap();
+    assert!(load_err(&d).contains("damaged"));
+    reseal(&d);
+    let e = load_err(&d);
+    assert!(
+        e.contains("trainer.json") && e.contains("num_timesteps"),
+        "{e}"
+    );
+
+    // A NaN in the replay buffer, checksums redone.
+    let d = copy("damaged-nan");
+    let p = d.join("replay.bin");
+    let mut b = std::fs::read(&p).unwrap();
+    let n = b.len();
+    b[n - 8..n - 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    std::fs::write(&p, b).unwrap();
+    reseal(&d);
+    let e = load_err(&d);
+    assert!(e.contains("replay.bin") && e.contains("not finite"), "{e}");
+
+    // A truncated buffer, checksums redone: the header must account for the file.
+    let d = copy("damaged-short");
+    let p = d.join("replay.bin");
+    let b = std::fs::read(&p).unwrap();
+    std::fs::write(&p, &b[..b.len() - 100]).unwrap();
+    reseal(&d);
+    assert!(load_err(&d).contains("replay.bin"));
+
+    // A missing file, an extra file, no manifest.
+    let d = copy("damaged-missing");
+    std::fs::remove_file(d.join("agent").join("optimizer.safetensors")).unwrap();
+    assert!(load_err(&d).contains("optimizer.safetensors"));
+    let d = copy("damaged-extra");
+    std::fs::write(d.join("agent").join("stray.bin"), b"x").unwrap();
+    assert!(load_err(&d).contains("stray.bin"));
+    let d = copy("damaged-nomanifest");
+    std::fs::remove_file(d.join("manifest.json")).unwrap();
+    assert!(load_err(&d).contains("manifest.json"));
+    for name in [
+        "damaged-good",
+        "damaged-weights",
+        "damaged-steps",
+        "damaged-nan",
+        "damaged-short",
+        "damaged-missing",
+        "damaged-extra",
+        "damaged-nomanifest",
+    ] {
+        std::fs::remove_dir_all(tmpdir(name)).ok();
+    }
+}

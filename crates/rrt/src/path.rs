@@ -27,7 +27,7 @@ impl Path {
     /// Errors: [`Error::DimensionMismatch`] when `states.len()` is not a multiple of `dimension`
     /// (or `dimension` is 0).
     pub fn from_flat(dimension: usize, states: Vec<f64>) -> Result<Self> {
-        if dimension == 0 || states.len() % dimension != 0 {
+        if dimension == 0 || !states.len().is_multiple_of(dimension) {
             return Err(Error::DimensionMismatch {
                 what: "flat path",
                 expected: dimension,

@@ -259,7 +259,7 @@ struct Query<'a, V: ?Sized> {
 
 impl<V: StateValidityChecker + ?Sized> Query<'_, V> {
     fn out_of_time(&self, iteration: u64) -> bool {
-        iteration % 16 == 0
+        iteration.is_multiple_of(16)
             && self.max_time_s.is_finite()
             && self.started.elapsed().as_secs_f64() > self.max_time_s
     }

@@ -312,15 +312,14 @@ impl SpaceTimeRrt {
         // try the goal from the start right away
         let mut pending = Some(0usize);
         while it < cfg.max_iterations {
-            if let Some(v) = pending.take() {
-                if let Some(path) =
+            if let Some(v) = pending.take()
+                && let Some(path) =
                     self.try_goal(space, checker, &mut counters, v, goal, t_end, rng)?
-                {
-                    return Ok(SpaceTimeSolution {
-                        trajectory: path,
-                        stats: stats(it, self.parents.len(), &counters),
-                    });
-                }
+            {
+                return Ok(SpaceTimeSolution {
+                    trajectory: path,
+                    stats: stats(it, self.parents.len(), &counters),
+                });
             }
             if it % 16 == 0
                 && cfg.max_time_s.is_finite()

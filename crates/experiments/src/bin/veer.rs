@@ -1,5 +1,6 @@
 //! `veer`: train, evaluate, compare and report the paper's experiment.
 
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -8,6 +9,13 @@ use veer_experiments::{
     Algo, CompareOptions, PAPER_SCENARIOS, RunConfig, RunSummary, Scenario, TrainOptions, compare,
     evaluate_run, parse_guidance, write_report,
 };
+
+/// `println!` that returns the error instead of panicking (a closed pipe, a full disk).
+macro_rules! out {
+    ($($t:tt)*) => {
+        writeln!(std::io::stdout().lock(), $($t)*)?
+    };
+}
 
 /// mimalloc: a training allocates and frees large tensors thousands of times a second.
 #[global_allocator]
@@ -24,6 +32,7 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Train one agent in its own run folder (config, metrics, checkpoints, plots).
+    #[command(allow_negative_numbers = true)]
     Train {
         /// Learning algorithm (default: the config file's, else sac).
         #[arg(long, value_enum)]
@@ -56,6 +65,7 @@ enum Command {
         variant: Option<String>,
     },
     /// Evaluate a run's model and print JSON (success, collision and time-out rates, mean return, mean path length).
+    #[command(allow_negative_numbers = true)]
     Eval {
         /// The run folder.
         #[arg(long)]
@@ -68,6 +78,7 @@ enum Command {
         seed: Option<u64>,
     },
     /// Train the paper's four scenarios (and extra guidance modes) over seeds, in parallel, then report.
+    #[command(allow_negative_numbers = true)]
     Compare {
         /// Environment steps per run (default 100000).
         #[arg(long)]
@@ -101,6 +112,7 @@ enum Command {
     /// Why a policy arrives or hovers, as JSON: with --run, the run's critic at the start state
     /// against its policy's discounted returns and behaviour; always, what scripted policies
     /// (the RRT follower, hovering at 0.10-0.20 m, straight, still) earn under the reward.
+    #[command(allow_negative_numbers = true)]
     Diagnose {
         /// A run folder (its scene and reward are used).
         #[arg(long)]
@@ -119,6 +131,7 @@ enum Command {
         seed: Option<u64>,
     },
     /// Write plots and report.md from a run folder or a folder of runs (finished or interrupted).
+    #[command(allow_negative_numbers = true)]
     Report {
         /// The run folder, or a folder holding run folders.
         dir: PathBuf,
@@ -146,17 +159,17 @@ fn newest_compare(root: &Path) -> Option<PathBuf> {
     v.pop()
 }
 
-fn print_summary(s: &RunSummary) {
+fn print_summary(s: &RunSummary) -> Result<()> {
     let e = &s.final_eval;
-    println!("run        {}", s.run_dir.display());
-    println!("scenario   {} (seed {})", s.scenario, s.seed);
-    println!(
+    out!("run        {}", s.run_dir.display());
+    out!("scenario   {} (seed {})", s.scenario, s.seed);
+    out!(
         "training   {} steps in {:.1} min ({:.0} steps/s)",
         s.total_steps,
         s.wall_s / 60.0,
         s.steps_per_s
     );
-    println!(
+    out!(
         "evaluation {} episodes: success {:.0}%, collision {:.0}%, time-out {:.0}%, mean return {:.0}, EE path {:.2} m",
         e.episodes,
         100.0 * e.success_rate,
@@ -165,6 +178,7 @@ fn print_summary(s: &RunSummary) {
         e.mean_return,
         e.mean_path_length_m
     );
+    Ok(())
 }
 
 #[allow(unsafe_code)]
@@ -172,6 +186,21 @@ fn main() -> Result<()> {
     let cli = Cli::parse();
     // SAFETY: first thing in main; no thread has been spawned.
     unsafe { veer_experiments::one_thread_per_run() };
+    match run(cli) {
+        // The reader went away (`veer report runs | head -1`): it has what it wanted.
+        Err(e)
+            if e.chain().any(|c| {
+                c.downcast_ref::<std::io::Error>()
+                    .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+            }) =>
+        {
+            Ok(())
+        }
+        r => r,
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Train {
             algo,
@@ -211,8 +240,8 @@ fn main() -> Result<()> {
                     ..TrainOptions::default()
                 },
             )?;
-            print_summary(&s);
-            println!("report     {}", s.run_dir.join("report.md").display());
+            print_summary(&s)?;
+            out!("report     {}", s.run_dir.join("report.md").display());
         }
         Command::Eval {
             run,
@@ -224,7 +253,7 @@ fn main() -> Result<()> {
             }
             let stats = evaluate_run(&run, episodes, seed)
                 .with_context(|| format!("evaluating {}", run.display()))?;
-            println!("{}", serde_json::to_string_pretty(&stats)?);
+            out!("{}", serde_json::to_string_pretty(&stats)?);
         }
         Command::Compare {
             steps,
@@ -284,10 +313,10 @@ fn main() -> Result<()> {
                 resume,
                 show_progress: true,
             })?;
-            println!("{} runs in {}", runs.len(), out.display());
-            println!("| scenario | seeds | success | collision | time-out |");
+            out!("{} runs in {}", runs.len(), out.display());
+            out!("| scenario | seeds | success | collision | time-out |");
             for r in &report.table {
-                println!(
+                out!(
                     "| {} | {} | {:.0}% ± {:.0}% | {:.0}% | {:.0}% |",
                     r.scenario,
                     r.seeds.len(),
@@ -297,7 +326,7 @@ fn main() -> Result<()> {
                     100.0 * r.timeout_mean
                 );
             }
-            println!("report {}", report.report.display());
+            out!("report {}", report.report.display());
         }
         Command::Diagnose {
             run,
@@ -332,14 +361,14 @@ fn main() -> Result<()> {
                     )?)?
                 }
             };
-            println!("{json}");
+            out!("{json}");
         }
         Command::Report { dir } => {
             let r =
                 write_report(&dir, &dir).with_context(|| format!("reporting {}", dir.display()))?;
-            println!("{}", r.report.display());
+            out!("{}", r.report.display());
             for p in &r.plots {
-                println!("{}", p.display());
+                out!("{}", p.display());
             }
         }
     }

@@ -361,7 +361,10 @@ impl SacNets {
 
         self.work = ws;
         self.n_updates += 1;
-        if self.n_updates % self.config.target_update_interval == 0 {
+        if self
+            .n_updates
+            .is_multiple_of(self.config.target_update_interval)
+        {
             veer_rl::soft_update(&self.target_pairs, self.config.tau)?;
         }
         Ok(out)

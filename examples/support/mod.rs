@@ -1,0 +1,19 @@
+//! What the examples share: their output goes through fallible writes to stdout, and a reader
+//! that goes away (`cargo run --example plan ... | head -c 10`) ends the example quietly.
+
+/// `result`, except that an error from writing to a closed pipe (`BrokenPipe`, anywhere in the
+/// error's chain) becomes a clean exit: the reader has what it wanted, as with Unix tools that
+/// end on `SIGPIPE`.
+pub fn quiet_on_broken_pipe(result: anyhow::Result<()>) -> anyhow::Result<()> {
+    match result {
+        Err(e)
+            if e.chain().any(|c| {
+                c.downcast_ref::<std::io::Error>()
+                    .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+            }) =>
+        {
+            Ok(())
+        }
+        r => r,
+    }
+}
