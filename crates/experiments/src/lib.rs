@@ -25,7 +25,9 @@ pub mod evaluation;
 pub mod json_f64;
 pub mod logs;
 pub mod plots;
+pub mod replay;
 pub mod report;
+pub mod tensorboard;
 pub mod train;
 
 pub use agent::Agent;
@@ -35,7 +37,7 @@ pub use config::{
 };
 pub use error::{Error, Result};
 pub use evaluation::{EpisodeTrace, EvalStats, Evaluation};
-pub use report::{ReportFiles, ScenarioRow, write_report};
+pub use report::{ReportFiles, ReportOptions, ScenarioRow, write_report, write_report_with};
 pub use train::{RunSummary, TrainOptions, evaluate_run, train};
 
 /// Makes candle run its elementwise ops on the calling thread (`CANDLE_NUM_THREADS=1`) and

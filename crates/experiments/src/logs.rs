@@ -5,7 +5,8 @@
 //! keeps each file's length and CRC-32 then ([`LOGS_JSON`]). On resume, [`restore_logs`] checks
 //! that every log still begins with exactly what the checkpoint saw and cuts it there, so
 //! nothing is lost or duplicated and the finished files equal an uninterrupted run's
-//! (wall-clock figures live only in `timing.csv`).
+//! (wall-clock figures live only in `timing.csv`). Every metric also goes to TensorBoard's
+//! event file ([`EVENTS_PATH`]), flushed as it is written, under the same names.
 
 use std::collections::VecDeque;
 use std::fs::{File, OpenOptions};
@@ -20,6 +21,7 @@ use veer_rl::metrics::names;
 use veer_rl::{Callback, Control, StepInfo, TrainerView};
 
 use crate::evaluation::{EvalStats, evaluate};
+use crate::tensorboard::{EVENTS_PATH, EventWriter};
 use crate::{Error, Result};
 
 /// Long-format metrics: `step,name,value`, cleanrl names.
@@ -35,8 +37,16 @@ pub const CHECKPOINTS: &str = "checkpoints";
 
 /// In a checkpoint: each log's length and CRC-32 when the checkpoint was taken.
 pub const LOGS_JSON: &str = "logs.json";
+/// The text logs, each line starting with its step.
+const TEXT_LOGS: [&str; 4] = [METRICS_CSV, METRICS_JSONL, EVAL_JSONL, TIMING_CSV];
 /// The logs a checkpoint covers.
-const LOGS: [&str; 4] = [METRICS_CSV, METRICS_JSONL, EVAL_JSONL, TIMING_CSV];
+const LOGS: [&str; 5] = [
+    METRICS_CSV,
+    METRICS_JSONL,
+    EVAL_JSONL,
+    TIMING_CSV,
+    EVENTS_PATH,
+];
 
 const CSV_HEADER: &str = "step,name,value";
 const TIMING_HEADER: &str = "step,wall_s,steps_per_s";
@@ -144,7 +154,7 @@ pub fn restore_logs(run_dir: &Path, ckpt: &Path, step: u64) -> Result<()> {
 /// The largest step any log line of `run_dir` belongs to (0 without logs).
 pub fn last_logged_step(run_dir: &Path) -> Result<u64> {
     let mut last = 0;
-    for name in LOGS {
+    for name in TEXT_LOGS {
         let path = run_dir.join(name);
         match std::fs::read_to_string(&path) {
             Ok(t) => last = t.lines().filter_map(line_step).fold(last, u64::max),
@@ -259,6 +269,7 @@ pub struct RunLogger {
     jsonl: Appender,
     evals: Appender,
     timing: Appender,
+    tb: EventWriter,
     eval_env: ArmEnv,
     schedule: LoggerSchedule,
     bar: ProgressBar,
@@ -292,6 +303,7 @@ impl RunLogger {
             jsonl: Appender::open(dir.join(METRICS_JSONL), None)?,
             evals: Appender::open(dir.join(EVAL_JSONL), None)?,
             timing: Appender::open(dir.join(TIMING_CSV), Some(TIMING_HEADER))?,
+            tb: EventWriter::open(dir)?,
             dir: dir.to_path_buf(),
             eval_env,
             schedule,
@@ -317,9 +329,12 @@ impl RunLogger {
         m.insert("step".into(), step.into());
         for (k, v) in values {
             self.csv.line(&format!("{step},{k},{v}"))?;
+            self.tb.scalar(k, *v, step)?;
             m.insert((*k).to_string(), crate::json_f64::value(*v));
         }
-        self.jsonl.line(&serde_json::Value::Object(m).to_string())
+        self.jsonl.line(&serde_json::Value::Object(m).to_string())?;
+        // TensorBoard shows the run live.
+        self.tb.flush()
     }
 
     fn checkpoint(&mut self, step: u64, run: &TrainerView<'_>) -> Result<()> {
@@ -341,6 +356,7 @@ impl RunLogger {
         ] {
             a.sync()?;
         }
+        self.tb.sync()?;
         let mut sums = std::collections::BTreeMap::new();
         for name in LOGS {
             sums.insert(name, FileSum::of_file(&self.dir.join(name))?);

@@ -15,7 +15,16 @@ type DrawResult = std::result::Result<(), Box<dyn StdError>>;
 static FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
 
-const FONT_NAME: &str = "sans-serif";
+/// The family name the bundled font is registered under.
+pub(crate) const FONT_NAME: &str = "sans-serif";
+
+/// Registers the bundled font with plotters (once per process), so that text needs no system
+/// font.
+pub(crate) fn register_font() {
+    REGISTER.call_once(|| {
+        let _ = plotters::style::register_font(FONT_NAME, FontStyle::Normal, FONT);
+    });
+}
 
 /// The colour of series `i`.
 pub fn color(i: usize) -> RGBColor {
@@ -73,9 +82,7 @@ fn save(
     draw_png: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> DrawResult,
     draw_svg: impl FnOnce(&DrawingArea<SVGBackend<'_>, Shift>) -> DrawResult,
 ) -> Result<Vec<PathBuf>> {
-    REGISTER.call_once(|| {
-        let _ = plotters::style::register_font(FONT_NAME, FontStyle::Normal, FONT);
-    });
+    register_font();
     if let Some(d) = stem.parent() {
         std::fs::create_dir_all(d).map_err(|e| Error::io(d, e))?;
     }

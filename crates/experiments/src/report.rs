@@ -264,15 +264,46 @@ pub struct ReportFiles {
     pub plots: Vec<PathBuf>,
     /// The results table.
     pub table: Vec<ScenarioRow>,
+    /// The animated replays (GIFs) the report links, rendered now or kept from before.
+    pub replays: Vec<PathBuf>,
 }
+
+/// What [`write_report_with`] adds beyond the plots and tables.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ReportOptions {
+    /// Render replays of evaluation episodes ([`crate::replay`]) for the run folders that keep
+    /// a model or checkpoint: a success and a failure per run, and with several scenarios a
+    /// side-by-side replay of up to [`SIDE_BY_SIDE_MAX`] of them on one episode seed. A replay
+    /// already there and newer than the model it shows is kept.
+    pub replays: bool,
+}
+
+impl Default for ReportOptions {
+    fn default() -> Self {
+        ReportOptions { replays: true }
+    }
+}
+
+/// Scenarios in a side-by-side replay, at most.
+pub const SIDE_BY_SIDE_MAX: usize = 4;
+/// The folder of a run (or of a report over runs) that holds its replays.
+pub const REPLAYS: &str = "replays";
+/// Episodes rolled out from the evaluation seed to find a success and a failure, when the
+/// final evaluation's traces are not there.
+const REPLAY_SEARCH_EPISODES: u64 = 5;
 
 fn pct(x: f64) -> String {
     format!("{:.0}%", 100.0 * x)
 }
 
 /// Writes `out/plots/*.{png,svg}`, `out/results.json` and `out/report.md` from the run
-/// folder(s) at `dir`.
+/// folder(s) at `dir`, with replays (see [`ReportOptions`]).
 pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles> {
+    write_report_with(dir, out, &ReportOptions::default())
+}
+
+/// [`write_report`] with options.
+pub fn write_report_with(dir: &Path, out: &Path, opts: &ReportOptions) -> Result<ReportFiles> {
     let runs = load_runs(dir)?;
     let plot_dir = out.join("plots");
     let groups = by_scenario(&runs);
@@ -402,14 +433,251 @@ pub fn write_report(dir: &Path, out: &Path) -> Result<ReportFiles> {
     let rows = table(&runs);
     let json = serde_json::to_vec_pretty(&rows).map_err(|e| Error::Config(e.to_string()))?;
     write_atomic(&out.join("results.json"), |w| w.write_all(&json))?;
-    let md = markdown(dir, &runs, &rows, &files, out);
+    let mut md = markdown(dir, &runs, &rows, &files, out);
+    let mut replays = Vec::new();
+    if opts.replays {
+        md.push_str(&replay_section(&runs, out, &mut replays));
+    }
     let report = out.join(REPORT_MD);
     write_atomic(&report, |w| w.write_all(md.as_bytes()))?;
     Ok(ReportFiles {
         report,
         plots: files,
         table: rows,
+        replays,
     })
+}
+
+/// The model file a run folder's replays show (`model/` or the latest checkpoint), if any.
+fn model_file(run_dir: &Path) -> Option<PathBuf> {
+    let m = run_dir.join(crate::train::MODEL).join("trainer.json");
+    if m.is_file() {
+        return Some(m);
+    }
+    crate::train::latest_checkpoint(run_dir).map(|c| c.join("trainer.json"))
+}
+
+/// Whether `gif` exists and is at least as new as every file of `sources`.
+fn up_to_date(gif: &Path, sources: &[PathBuf]) -> bool {
+    let time = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    match time(gif) {
+        Some(t) => sources.iter().all(|s| time(s).is_some_and(|m| m <= t)),
+        None => false,
+    }
+}
+
+fn outcome_name(o: veer_env::Outcome) -> &'static str {
+    match o {
+        veer_env::Outcome::Success => "success",
+        veer_env::Outcome::Collision => "collision",
+        veer_env::Outcome::Timeout => "timeout",
+        veer_env::Outcome::Running => "running",
+    }
+}
+
+fn rel_link(path: &Path, out: &Path) -> String {
+    path.strip_prefix(out)
+        .unwrap_or(path)
+        .display()
+        .to_string()
+        .replace('\\', "/")
+}
+
+/// The episodes a run's replays show: the first success and the first failure among the final
+/// evaluation's traces, else among episodes rolled out from the evaluation seed. `(seed,
+/// outcome, recording if rolled out)`.
+fn replay_picks(
+    run: &RunRecord,
+    player: &mut Option<crate::replay::RunPlayer>,
+) -> Result<
+    Vec<(
+        u64,
+        veer_env::Outcome,
+        Option<crate::replay::RecordedEpisode>,
+    )>,
+> {
+    use veer_env::Outcome;
+    let mut picks = Vec::new();
+    if let Some(traces) = run.final_eval.as_ref().map(|e| &e.traces)
+        && !traces.is_empty()
+    {
+        if let Some(t) = traces.iter().find(|t| t.outcome == Outcome::Success) {
+            picks.push((t.seed, t.outcome, None));
+        }
+        if let Some(t) = traces.iter().find(|t| t.outcome != Outcome::Success) {
+            picks.push((t.seed, t.outcome, None));
+        }
+        return Ok(picks);
+    }
+    let p = match player {
+        Some(p) => p,
+        None => player.insert(crate::replay::RunPlayer::open(&run.dir)?),
+    };
+    let (mut success, mut failure) = (false, false);
+    for i in 0..REPLAY_SEARCH_EPISODES {
+        let Some(seed) = p.eval_seed().checked_add(i) else {
+            break;
+        };
+        let ep = p.record(seed)?;
+        let ok = ep.outcome == Outcome::Success;
+        if (ok && !success) || (!ok && !failure) {
+            success |= ok;
+            failure |= !ok;
+            picks.push((seed, ep.outcome, Some(ep)));
+        }
+        if success && failure {
+            break;
+        }
+    }
+    picks.sort_by_key(|p| p.1 != Outcome::Success);
+    Ok(picks)
+}
+
+/// One run's replays: `(gif, seed, outcome)`.
+fn run_replays(run: &RunRecord) -> Result<Vec<(PathBuf, u64, veer_env::Outcome)>> {
+    let Some(model) = model_file(&run.dir) else {
+        return Ok(Vec::new());
+    };
+    let mut player = None;
+    let mut done = Vec::new();
+    for (seed, outcome, recorded) in replay_picks(run, &mut player)? {
+        let path = run
+            .dir
+            .join(REPLAYS)
+            .join(format!("{}_seed{seed}.gif", outcome_name(outcome)));
+        if !up_to_date(&path, std::slice::from_ref(&model)) {
+            let p = match &mut player {
+                Some(p) => p,
+                None => player.insert(crate::replay::RunPlayer::open(&run.dir)?),
+            };
+            let ep = match recorded {
+                Some(ep) => ep,
+                None => p.record(seed)?,
+            };
+            crate::replay::render_episodes(
+                &path,
+                p.mesh(),
+                std::slice::from_ref(&ep),
+                1.0,
+                crate::replay::DEFAULT_SIZE,
+            )?;
+        }
+        done.push((path, seed, outcome));
+    }
+    Ok(done)
+}
+
+/// The side-by-side replay of up to [`SIDE_BY_SIDE_MAX`] scenarios (the lowest seed of each
+/// that keeps a model) on one episode seed: the first success of the first scenario's final
+/// evaluation, else its evaluation seed. `None` with fewer than two scenarios.
+fn side_by_side(runs: &[RunRecord], out: &Path) -> Result<Option<(PathBuf, u64)>> {
+    let mut chosen: Vec<(String, &RunRecord, PathBuf)> = Vec::new();
+    for (scenario, rs) in by_scenario(runs) {
+        let best = rs
+            .iter()
+            .filter_map(|r| Some((r, model_file(&r.dir)?)))
+            .min_by_key(|(r, _)| r.config.seed);
+        if let Some((r, m)) = best {
+            chosen.push((scenario, r, m));
+        }
+        if chosen.len() == SIDE_BY_SIDE_MAX {
+            break;
+        }
+    }
+    if chosen.len() < 2 {
+        return Ok(None);
+    }
+    let first = chosen[0].1;
+    let seed = first
+        .final_eval
+        .as_ref()
+        .and_then(|e| {
+            e.traces
+                .iter()
+                .find(|t| t.outcome == veer_env::Outcome::Success)
+        })
+        .map_or(first.config.eval_seed, |t| t.seed);
+    let path = out.join(REPLAYS).join(format!("scenarios_seed{seed}.gif"));
+    let models: Vec<PathBuf> = chosen.iter().map(|c| c.2.clone()).collect();
+    if !up_to_date(&path, &models) {
+        let mut recorded = Vec::new();
+        for (scenario, r, _) in &chosen {
+            let mut p = crate::replay::RunPlayer::open(&r.dir)?;
+            let mut ep = p.record(seed)?;
+            ep.label = scenario.clone();
+            recorded.push((p, ep));
+        }
+        let panels: Vec<(&crate::replay::ArmMesh, &crate::replay::RecordedEpisode)> =
+            recorded.iter().map(|(p, e)| (p.mesh(), e)).collect();
+        crate::replay::render_side_by_side(&path, &panels, 1.0)?;
+    }
+    Ok(Some((path, seed)))
+}
+
+/// The report's replays section (rendering what is missing); failures become notes.
+fn replay_section(runs: &[RunRecord], out: &Path, files: &mut Vec<PathBuf>) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "\n## Replays\n");
+    let with_model = runs.iter().filter(|r| model_file(&r.dir).is_some()).count();
+    if with_model == 0 {
+        let _ = writeln!(
+            s,
+            "No replays: the run folders keep no model or checkpoint (logs only).\n"
+        );
+        return s;
+    }
+    let _ = writeln!(
+        s,
+        "Deterministic evaluation episodes, real time (one frame per step; \
+         the last frame held 1 s), rendered by `veer replay`.\n"
+    );
+    if runs.len() > 1 {
+        match side_by_side(runs, out) {
+            Ok(Some((p, seed))) => {
+                let _ = writeln!(
+                    s,
+                    "Scenarios side by side, episode seed {seed}:\n\n![scenarios, seed {seed}]({})\n",
+                    rel_link(&p, out)
+                );
+                files.push(p);
+            }
+            Ok(None) => {}
+            Err(e) => {
+                eprintln!("warning: side-by-side replay: {e}");
+                let _ = writeln!(s, "- side-by-side replay failed: {e}\n");
+            }
+        }
+    }
+    for r in runs {
+        let name = r
+            .dir
+            .file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_default();
+        if model_file(&r.dir).is_none() {
+            let _ = writeln!(s, "- {name}: no model or checkpoint kept, no replay\n");
+            continue;
+        }
+        match run_replays(r) {
+            Ok(list) => {
+                for (p, seed, outcome) in list {
+                    let _ = writeln!(
+                        s,
+                        "{name}, {} (seed {seed}):\n\n![{} seed {seed}]({})\n",
+                        outcome_name(outcome),
+                        outcome_name(outcome),
+                        rel_link(&p, out)
+                    );
+                    files.push(p);
+                }
+            }
+            Err(e) => {
+                eprintln!("warning: replay of {}: {e}", r.dir.display());
+                let _ = writeln!(s, "- {name}: replay failed: {e}\n");
+            }
+        }
+    }
+    s
 }
 
 fn markdown(

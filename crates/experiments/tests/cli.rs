@@ -130,6 +130,35 @@ fn interrupted_and_resumed_run_equals_uninterrupted_run() {
             "{f} differs between the uninterrupted and the resumed run"
         );
     }
+    // TensorBoard's events: the same (step, name, value) as metrics.csv, and the same after
+    // the kills (only their wall times differ).
+    let tb = |run: &Path| {
+        veer_experiments::tensorboard::read_scalars(
+            &run.join(veer_experiments::tensorboard::EVENTS_PATH),
+        )
+        .unwrap()
+    };
+    let (ta, tb_resumed) = (tb(&ra), tb(&rb));
+    assert_eq!(ta, tb_resumed, "event files differ after resume");
+    let csv: Vec<(u64, String, f32)> = std::fs::read_to_string(ra.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.splitn(3, ',').collect();
+            (
+                f[0].parse().unwrap(),
+                f[1].to_string(),
+                f[2].parse::<f64>().unwrap() as f32,
+            )
+        })
+        .collect();
+    assert!(csv.len() > 50);
+    assert_eq!(ta, csv, "event file and metrics.csv disagree");
+    // And TensorBoard's own reader agrees, where its Python package is installed (CI installs
+    // it; VEER_PYTHON names the interpreter).
+    tensorboard_reads(&ra.join(veer_experiments::tensorboard::EVENTS_PATH), &ta);
+
     // Nothing half-written is left where a checkpoint is expected.
     let ck = rb.join("checkpoints");
     let names: Vec<String> = std::fs::read_dir(&ck)
@@ -138,6 +167,50 @@ fn interrupted_and_resumed_run_equals_uninterrupted_run() {
         .collect();
     assert_eq!(names, vec!["latest".to_string()], "{names:?}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Reads `events` with TensorBoard's `EventAccumulator` and compares every scalar with
+/// `expected`; skips (saying so) when the `tensorboard` package is not importable.
+fn tensorboard_reads(events: &Path, expected: &[(u64, String, f32)]) {
+    let python = std::env::var("VEER_PYTHON").unwrap_or_else(|_| "python3".into());
+    let probe = Command::new(&python)
+        .args(["-c", "import tensorboard"])
+        .output();
+    if !probe.is_ok_and(|o| o.status.success()) {
+        eprintln!("skipped: {python} cannot import tensorboard");
+        return;
+    }
+    let script = r#"
+import json, sys
+from tensorboard.backend.event_processing import event_accumulator as ea
+acc = ea.EventAccumulator(sys.argv[1], size_guidance={ea.SCALARS: 0})
+acc.Reload()
+print(json.dumps({t: [[e.step, e.value] for e in acc.Scalars(t)] for t in acc.Tags()["scalars"]}))
+"#;
+    let o = Command::new(&python)
+        .args(["-c", script])
+        .arg(events)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let got: std::collections::BTreeMap<String, Vec<(u64, f32)>> =
+        serde_json::from_slice(&o.stdout).unwrap();
+    let mut want: std::collections::BTreeMap<String, Vec<(u64, f32)>> = Default::default();
+    for (s, t, v) in expected {
+        want.entry(t.clone()).or_default().push((*s, *v));
+    }
+    // TensorBoard keeps a NaN as NaN; compare bit patterns so NaN equals NaN.
+    let bits = |m: &std::collections::BTreeMap<String, Vec<(u64, f32)>>| {
+        m.iter()
+            .map(|(k, v)| {
+                (
+                    k.clone(),
+                    v.iter().map(|(s, x)| (*s, x.to_bits())).collect(),
+                )
+            })
+            .collect::<std::collections::BTreeMap<String, Vec<(u64, u32)>>>()
+    };
+    assert_eq!(bits(&got), bits(&want), "TensorBoard read other scalars");
 }
 
 #[test]

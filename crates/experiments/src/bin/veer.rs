@@ -130,6 +130,28 @@ enum Command {
         #[arg(long)]
         seed: Option<u64>,
     },
+    /// Render deterministic evaluation episodes of a run's policy as an animated GIF: a 3-D view
+    /// of the arm, the spheres, the target, the RRT reference and the end effector's trail, beside
+    /// the distances over time. One frame per step (fewer, with a stride,
+    /// when --speed would make a frame shorter than 2 cs).
+    #[command(allow_negative_numbers = true)]
+    Replay {
+        /// The run folder.
+        #[arg(long)]
+        run: PathBuf,
+        /// Episodes, one after the other (default 1).
+        #[arg(long, default_value_t = 1)]
+        episodes: usize,
+        /// Seed of the first episode (default: the run's evaluation seed, as `veer eval`).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// The GIF (default RUN/replay.gif, or RUN/replay_SEED.gif with --seed).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Playback speed (1: real time, the environment's dt_s per step).
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+    },
     /// Write plots and report.md from a run folder or a folder of runs (finished or interrupted).
     #[command(allow_negative_numbers = true)]
     Report {
@@ -363,11 +385,47 @@ fn run(cli: Cli) -> Result<()> {
             };
             out!("{json}");
         }
+        Command::Replay {
+            run,
+            episodes,
+            seed,
+            out,
+            speed,
+        } => {
+            if episodes == 0 {
+                bail!("--episodes must be at least 1");
+            }
+            if !(speed.is_finite() && speed > 0.0) {
+                bail!("--speed must be a positive number");
+            }
+            let r = veer_experiments::replay::render_replay(
+                &run,
+                &veer_experiments::replay::ReplayOptions {
+                    episodes,
+                    seed,
+                    out,
+                    speed,
+                    ..Default::default()
+                },
+            )
+            .with_context(|| format!("replaying {}", run.display()))?;
+            out!("{}", r.path.display());
+            for (seed, steps, outcome) in &r.episodes {
+                out!("episode seed {seed}: {steps} steps, {outcome:?}");
+            }
+            out!(
+                "{} frames (stride {}), {:.2} s, {} bytes",
+                r.frames,
+                r.stride,
+                r.duration_cs as f64 / 100.0,
+                r.bytes
+            );
+        }
         Command::Report { dir } => {
             let r =
                 write_report(&dir, &dir).with_context(|| format!("reporting {}", dir.display()))?;
             out!("{}", r.report.display());
-            for p in &r.plots {
+            for p in r.plots.iter().chain(&r.replays) {
                 out!("{}", p.display());
             }
         }
