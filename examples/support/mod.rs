@@ -6,14 +6,7 @@
 /// end on `SIGPIPE`.
 pub fn quiet_on_broken_pipe(result: anyhow::Result<()>) -> anyhow::Result<()> {
     match result {
-        Err(e)
-            if e.chain().any(|c| {
-                c.downcast_ref::<std::io::Error>()
-                    .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
-            }) =>
-        {
-            Ok(())
-        }
+        Err(e) if veer::experiments::is_broken_pipe(e.as_ref()) => Ok(()),
         r => r,
     }
 }

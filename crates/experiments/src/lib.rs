@@ -40,6 +40,16 @@ pub use evaluation::{EpisodeTrace, EvalStats, Evaluation};
 pub use report::{ReportFiles, ReportOptions, ScenarioRow, write_report, write_report_with};
 pub use train::{RunSummary, TrainOptions, evaluate_run, train};
 
+/// Whether `err` or any error in its source chain is a write to a closed pipe (`BrokenPipe`):
+/// the reader went away (`veer report runs | head -1`), which a command line tool ends on
+/// quietly, as Unix tools do on `SIGPIPE`.
+pub fn is_broken_pipe(err: &(dyn std::error::Error + 'static)) -> bool {
+    std::iter::successors(Some(err), |e| e.source()).any(|e| {
+        e.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
 /// Makes candle run its elementwise ops on the calling thread (`CANDLE_NUM_THREADS=1`) and
 /// rayon use one thread (`RAYON_NUM_THREADS=1`), unless the user set them. candle's default is a
 /// pool of spinning workers, one per core, shared (behind one lock) by every run in the process:

@@ -80,6 +80,14 @@ impl RunRecord {
         })
     }
 
+    /// The run folder's name.
+    pub fn name(&self) -> String {
+        self.dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    }
+
     /// The result to report: the final evaluation, or the last one during training.
     pub fn result(&self) -> Option<&EvalStats> {
         self.final_eval
@@ -649,11 +657,7 @@ fn replay_section(runs: &[RunRecord], out: &Path, files: &mut Vec<PathBuf>) -> S
         }
     }
     for r in runs {
-        let name = r
-            .dir
-            .file_name()
-            .map(|n| n.to_string_lossy().to_string())
-            .unwrap_or_default();
+        let name = r.name();
         if model_file(&r.dir).is_none() {
             let _ = writeln!(s, "- {name}: no model or checkpoint kept, no replay\n");
             continue;
@@ -733,11 +737,7 @@ fn markdown(
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|");
     for r in runs {
-        let name = r
-            .dir
-            .file_name()
-            .map(|n| n.to_string_lossy().to_string())
-            .unwrap_or_default();
+        let name = r.name();
         match r.result() {
             Some(e) => {
                 let _ = writeln!(

@@ -210,14 +210,7 @@ fn main() -> Result<()> {
     unsafe { veer_experiments::one_thread_per_run() };
     match run(cli) {
         // The reader went away (`veer report runs | head -1`): it has what it wanted.
-        Err(e)
-            if e.chain().any(|c| {
-                c.downcast_ref::<std::io::Error>()
-                    .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
-            }) =>
-        {
-            Ok(())
-        }
+        Err(e) if veer_experiments::is_broken_pipe(e.as_ref()) => Ok(()),
         r => r,
     }
 }
