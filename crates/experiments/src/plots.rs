@@ -2,29 +2,15 @@
 
 use std::error::Error as StdError;
 use std::path::{Path, PathBuf};
-use std::sync::Once;
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use veer_render::{FONT_NAME, register_font};
 
 use crate::evaluation::{ACTION_BINS, EpisodeTrace};
 use crate::{Error, Result};
 
 type DrawResult = std::result::Result<(), Box<dyn StdError>>;
-
-static FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
-static REGISTER: Once = Once::new();
-
-/// The family name the bundled font is registered under.
-pub(crate) const FONT_NAME: &str = "sans-serif";
-
-/// Registers the bundled font with plotters (once per process), so that text needs no system
-/// font.
-pub(crate) fn register_font() {
-    REGISTER.call_once(|| {
-        let _ = plotters::style::register_font(FONT_NAME, FontStyle::Normal, FONT);
-    });
-}
 
 /// The colour of series `i`.
 pub fn color(i: usize) -> RGBColor {
