@@ -10,7 +10,7 @@ use crate::scan::{self, LimitAttrs, MAX_URDF_BYTES, Scan, ScannedJoint};
 
 /// The built-in KUKA LBR iiwa 7 description (kinematics of PyBullet's `kuka_iiwa/model.urdf`,
 /// primitive collision shapes).
-pub const KUKA_IIWA_URDF: &str = include_str!("../../../assets/kuka_iiwa/kuka_iiwa.urdf");
+pub const KUKA_IIWA_URDF: &str = include_str!("../assets/kuka_iiwa.urdf");
 
 /// The largest magnitude of a length accepted from a URDF, m (1 km): each coordinate of a joint
 /// or shape `<origin xyz>`, each primitive dimension, each prismatic position limit.

@@ -1,10 +1,14 @@
 //! Atomic file writing, safetensors / JSON helpers and checksummed folders for checkpoints.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
+#[cfg(feature = "nn")]
+use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+#[cfg(feature = "nn")]
 use candle_core::{Device, Tensor};
+#[cfg(feature = "nn")]
 use candle_nn::VarMap;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -184,6 +188,7 @@ pub fn verify_manifest(dir: &Path) -> Result<()> {
 }
 
 /// Writes named tensors as a safetensors file, atomically.
+#[cfg(feature = "nn")]
 pub fn save_tensors(path: &Path, tensors: &HashMap<String, Tensor>) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
@@ -194,6 +199,7 @@ pub fn save_tensors(path: &Path, tensors: &HashMap<String, Tensor>) -> Result<()
 }
 
 /// Reads a safetensors file onto `device`.
+#[cfg(feature = "nn")]
 pub fn load_tensors(path: &Path, device: &Device) -> Result<HashMap<String, Tensor>> {
     if !path.exists() {
         return Err(Error::BadCheckpoint {
@@ -208,6 +214,7 @@ pub fn load_tensors(path: &Path, device: &Device) -> Result<HashMap<String, Tens
 }
 
 /// Writes the variables of `varmap` to a safetensors file, atomically.
+#[cfg(feature = "nn")]
 pub fn save_varmap(varmap: &VarMap, path: &Path) -> Result<()> {
     let tensors = crate::nn::sorted_vars(varmap)?
         .into_iter()
@@ -218,6 +225,7 @@ pub fn save_varmap(varmap: &VarMap, path: &Path) -> Result<()> {
 
 /// Loads a safetensors file into the variables of `varmap`, which must hold exactly the names
 /// and shapes of the file (unlike `VarMap::load`, a missing or extra name is an error).
+#[cfg(feature = "nn")]
 pub fn load_varmap(varmap: &VarMap, path: &Path) -> Result<()> {
     let vars = crate::nn::sorted_vars(varmap)?;
     let device = vars

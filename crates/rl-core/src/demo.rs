@@ -2,6 +2,7 @@
 //! transitions kept apart from the replay buffer, a share of every minibatch drawn from them,
 //! and a behaviour-cloning loss on those rows, filtered by the critic.
 
+#[cfg(feature = "nn")]
 use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
 
@@ -111,6 +112,7 @@ impl DemoConfig {
     /// critic's values of the teacher's actions there and `q_pi` of the policy's on the whole
     /// batch; the rows and the scale are those of [`DemoConfig::add_bc_grad`]. Returns the
     /// loss to add to the actor's, the unweighted loss and the share cloned.
+    #[cfg(feature = "nn")]
     pub fn bc_loss(
         &self,
         det: &Tensor,

@@ -66,9 +66,11 @@ pub enum Error {
         reason: String,
     },
     /// A tensor operation failed.
+    #[cfg(feature = "nn")]
     #[error(transparent)]
     Candle(#[from] candle_core::Error),
     /// A safetensors file could not be read or written.
+    #[cfg(feature = "nn")]
     #[error(transparent)]
     SafeTensors(#[from] safetensors::SafeTensorError),
     /// JSON (de)serialisation failed.

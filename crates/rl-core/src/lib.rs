@@ -9,7 +9,15 @@
 //! Nothing here knows about robots; `veer-sac` and `veer-ddpg` train any [`Environment`].
 //!
 //! # Features
-//! - `cuda`, `metal`: forwarded to candle. CPU needs no feature; the device is chosen at run time.
+//! - `nn` (default): the neural-network half, on candle: [`Mlp`] and its host passes
+//!   ([`dense`]), [`Adam`], [`soft_update`], [`DemoConfig::bc_loss`], the safetensors helpers
+//!   of [`checkpoint`] and the re-exports of candle. Without it (`default-features = false`)
+//!   the crate compiles no candle, gemm or safetensors: what an environment needs
+//!   ([`Environment`], [`BoxSpace`], [`Step`], [`InfoMap`], [`check_env`]), and the replay
+//!   buffer, evaluation, callbacks, metric sinks, checkpoint folders and the training loop,
+//!   which are generic over the agent.
+//! - `cuda`, `metal`: forwarded to candle (each implies `nn`). CPU needs no feature; the device
+//!   is chosen at run time.
 //!
 //! # Reproducibility
 //! One master seed is split into named ChaCha8 streams ([`rng_stream`], [`streams`]): weight
@@ -22,17 +30,23 @@ mod buffer;
 pub mod callback;
 pub mod checkpoint;
 pub mod demo;
+#[cfg(feature = "nn")]
 pub mod dense;
 mod env;
 mod error;
 pub mod eval;
+#[cfg(feature = "nn")]
 mod fast;
+#[cfg(feature = "nn")]
 mod linear_op;
 pub mod metrics;
+#[cfg(feature = "nn")]
 pub mod nn;
+#[cfg(feature = "nn")]
 mod optim;
 mod pendulum;
 mod pool;
+#[cfg(feature = "nn")]
 mod simd;
 mod space;
 mod toy;
@@ -48,7 +62,9 @@ pub use env::{EnvCheckReport, Environment, InfoMap, Step, check_env};
 pub use error::{Error, Result};
 pub use eval::{EvalResult, Policy, evaluate, mean_std};
 pub use metrics::{CsvSink, JsonlSink, MemorySink, MetricSink};
+#[cfg(feature = "nn")]
 pub use nn::{Activation, LinearLayer, Mlp, linear_init, paired_vars, soft_update};
+#[cfg(feature = "nn")]
 pub use optim::{Adam, AdamConfig};
 pub use pendulum::{Pendulum, PendulumError};
 pub use pool::join;
@@ -85,6 +101,13 @@ pub fn num_threads() -> usize {
 }
 
 /// Re-export of candle's core crate, so downstream crates use the same version.
+#[cfg(feature = "nn")]
 pub use candle_core as candle;
 /// Re-export of candle-nn.
+#[cfg(feature = "nn")]
 pub use candle_nn;
+
+// The README's example, compiled (and run where it is not `no_run`) as a doctest.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

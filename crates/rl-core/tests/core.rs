@@ -1,14 +1,16 @@
 //! Tests of veer-rl against independent references.
 
+#[cfg(feature = "nn")]
 use candle_core::{Device, Tensor, Var};
+#[cfg(feature = "nn")]
 use candle_nn::{Optimizer, VarMap};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+#[cfg(feature = "nn")]
 use veer_rl::nn::sorted_vars;
-use veer_rl::{
-    Activation, Adam, AdamConfig, Batch, BoxSpace, Environment, Mlp, Pendulum, ReplayBuffer,
-    check_env, paired_vars, soft_update,
-};
+#[cfg(feature = "nn")]
+use veer_rl::{Activation, Adam, AdamConfig, Mlp, paired_vars, soft_update};
+use veer_rl::{Batch, BoxSpace, Environment, Pendulum, ReplayBuffer, check_env};
 
 /// Reference values from Gymnasium's `Pendulum-v1` equations evaluated in Python (f64).
 #[test]
@@ -206,6 +208,7 @@ fn buffer_sampling_is_seeded_and_save_load_round_trips() {
     assert!(ReplayBuffer::load(dir.join("missing.bin")).is_err());
 }
 
+#[cfg(feature = "nn")]
 fn two_mlps() -> (VarMap, VarMap) {
     let (a, b) = (VarMap::new(), VarMap::new());
     let mut rng = ChaCha8Rng::seed_from_u64(1);
@@ -230,6 +233,7 @@ fn two_mlps() -> (VarMap, VarMap) {
     (a, b)
 }
 
+#[cfg(feature = "nn")]
 fn values(vm: &VarMap) -> Vec<Vec<f32>> {
     sorted_vars(vm)
         .unwrap()
@@ -238,6 +242,7 @@ fn values(vm: &VarMap) -> Vec<Vec<f32>> {
         .collect()
 }
 
+#[cfg(feature = "nn")]
 #[test]
 fn soft_update_tau_one_copies_and_tau_zero_keeps() {
     let (t, s) = two_mlps();
@@ -269,6 +274,7 @@ fn soft_update_tau_one_copies_and_tau_zero_keeps() {
     assert!(paired_vars(&t, &other).is_err());
 }
 
+#[cfg(feature = "nn")]
 #[test]
 fn seeded_init_is_reproducible_and_in_bounds() {
     let (a, _) = two_mlps();
@@ -286,6 +292,7 @@ fn seeded_init_is_reproducible_and_in_bounds() {
 }
 
 /// Our Adam (in place on CPU) against candle's AdamW with weight decay 0.
+#[cfg(feature = "nn")]
 #[test]
 fn adam_matches_candle_adamw_without_decay() {
     let mk = || {
@@ -346,6 +353,7 @@ fn adam_matches_candle_adamw_without_decay() {
 }
 
 /// The fused CPU Linear(+ReLU) op against candle's own ops: outputs and gradients.
+#[cfg(feature = "nn")]
 #[test]
 fn fused_linear_matches_candle_ops() {
     let vm = VarMap::new();

@@ -11,3 +11,8 @@ mod agent;
 
 pub use agent::{Ddpg, DdpgConfig, DdpgNets};
 pub use veer_rl::{Error, Result};
+
+// The README's example, compiled (and run where it is not `no_run`) as a doctest.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

@@ -27,3 +27,8 @@ mod config;
 pub use agent::{Sac, SacNets, tanh_gaussian_log_prob};
 pub use config::{EntCoef, SacConfig};
 pub use veer_rl::{Error, Result};
+
+// The README's example, compiled (and run where it is not `no_run`) as a doctest.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

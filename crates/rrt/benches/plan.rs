@@ -64,8 +64,12 @@ struct PeerChecker {
 
 impl PeerChecker {
     fn new(robot: &Robot, problem: &Problem) -> Self {
-        let urdf = common::data_dir().join("../../../../assets/kuka_iiwa/kuka_iiwa.urdf");
+        // `k` reads URDF files only: the built-in description, through a temporary file.
+        let urdf =
+            std::env::temp_dir().join(format!("veer-plan-bench-{}.urdf", std::process::id()));
+        std::fs::write(&urdf, veer_kinematics::KUKA_IIWA_URDF).expect("write the URDF");
         let chain = k::Chain::<f64>::from_urdf_file(&urdf).expect("k loads the URDF");
+        let _ = std::fs::remove_file(&urdf);
         let names: Vec<String> = chain
             .iter()
             .map(|n| {
