@@ -8,7 +8,8 @@
 //!   [`ArmEnvConfig::paper`] is the paper's scene.
 //! - Guidance ([`GuidanceMode`]): none, RRT reference (the paper), space-time reference, re-planning,
 //!   residual control.
-//! - [`VecEnv`]: many copies stepped in parallel with auto-reset.
+//! - [`VecEnv`]: many copies stepped in parallel with auto-reset; [`ArmBatch`]: the arm scene's
+//!   copies stepped into flat buffers, with either auto-reset convention ([`Autoreset`]).
 //! - [`ScriptedPolicy`]: zero, random, straight-line and reference-tracking baselines.
 //!
 //! ## Limitations
@@ -18,6 +19,7 @@
 //! - Obstacles move back and forth along segments (the paper's motion); other motions need code.
 
 mod arm_env;
+mod batch;
 mod config;
 mod error;
 mod guidance;
@@ -26,6 +28,7 @@ mod reward;
 mod vec_env;
 
 pub use arm_env::{ArmEnv, EpisodeSummary, Outcome, StepInfo};
+pub use batch::{ArmBatch, Autoreset, BatchStep};
 pub use config::{
     ActionConfig, ArmEnvConfig, GuidanceConfig, GuidanceMode, ObservationMode, ObstacleConfig,
     PlanObstacles, PositionShaping, ReferenceKind, ReferenceTarget, RewardConfig, RobotSource,
@@ -39,3 +42,5 @@ pub use reward::{
     smoothness_reward,
 };
 pub use vec_env::{VecEnv, VecEnvError};
+/// The environment trait and its spaces, re-exported so that users of the env need no other crate.
+pub use veer_rl::{BoxSpace, Environment, InfoMap, Step};

@@ -1,0 +1,61 @@
+"""Scenario resolution shared by the single and vectorised environments."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from typing import Any, Mapping, Optional, Union
+
+from . import _veer
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+
+def resolve_config(
+    config: Optional[Mapping[str, Any]] = None,
+    *,
+    config_file: Optional[PathLike] = None,
+    guidance: Optional[str] = None,
+    observation: Optional[str] = None,
+) -> dict:
+    """Returns the full scenario (every ``ArmEnvConfig`` field) as a dict.
+
+    Starts from the paper's preset, then applies ``config_file`` (TOML or JSON), then ``config``
+    (a dict of the same fields; nested tables are merged field by field), then the shortcuts
+    ``guidance`` (``"none"``, ``"rrt"``, ``"space_time"``, ``"replan"``, ``"residual"``) and
+    ``observation`` (``"paper"`` or ``"extended"``). Raises ``ValueError`` naming the field for
+    an unknown field or a value out of range.
+    """
+    overrides = dict(config or {})
+    _check_finite(overrides, "")
+    if guidance is not None:
+        overrides.setdefault("guidance", {})["mode"] = str(guidance)
+    if observation is not None:
+        overrides["observation"] = str(observation)
+    path = None if config_file is None else os.fspath(config_file)
+    return json.loads(_veer.resolve_config(path, json.dumps(overrides, allow_nan=False)))
+
+
+def _check_finite(value: Any, field: str) -> None:
+    """JSON has no NaN or infinity: name the field that holds one."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ValueError(f"invalid config field `{field}`: must be finite, got {value}")
+    if isinstance(value, Mapping):
+        for k, v in value.items():
+            _check_finite(v, f"{field}.{k}" if field else str(k))
+    elif isinstance(value, (list, tuple)):
+        for i, v in enumerate(value):
+            _check_finite(v, f"{field}[{i}]")
+
+
+def check_seed(seed: Any) -> Optional[int]:
+    """A seed is ``None`` or an integer in ``[0, 2**64)``."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, int) and not hasattr(seed, "__index__"):
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    seed = int(seed)
+    if not 0 <= seed < 2**64:
+        raise ValueError(f"seed must be in [0, 2**64), got {seed}")
+    return seed
