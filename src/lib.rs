@@ -21,5 +21,8 @@ pub use veer_ddpg as ddpg;
 /// The paper's scene: the KUKA iiwa reaching a target past two moving spheres, with RRT guidance.
 pub use veer_env as env;
 
+/// The scene as a picture (`veer-render`).
+pub use veer_render as render;
+
 /// The experiment end to end: training runs, evaluation, comparison, plots and reports.
 pub use veer_experiments as experiments;
