@@ -853,6 +853,17 @@ fn uncovered(
     any.then_some((from, to))
 }
 
+impl RobotCollisionModel {
+    /// How fast the links' shapes can move: `rates[link * dof + joint]` bounds the speed of any
+    /// point of link `link`'s shapes per unit speed of movable joint `joint` (m/rad, or m/m for
+    /// a prismatic joint), in any configuration; 0 for links without shapes. So along a joint
+    /// motion `dq` no point of link `l` moves farther than `sum_j rates[l * dof + j] |dq_j|`.
+    /// `robot` must be the robot the model was built from.
+    pub fn displacement_rates(&self, robot: &Robot) -> Vec<f64> {
+        displacement_rates(robot, self)
+    }
+}
+
 /// `rates[l * dof + v]`: bound on the displacement of any point of link `l` per unit change of
 /// joint variable `v` (see [`ArmChecker`]).
 fn displacement_rates(robot: &Robot, model: &RobotCollisionModel) -> Vec<f64> {

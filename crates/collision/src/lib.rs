@@ -16,7 +16,8 @@ pub use checker::{
 pub use error::{CollisionError, Result};
 pub use hull::{FitOptions, FitReport, HullSet, LinkHull, SupportPlanes};
 pub use model::{
-    CollisionLink, LinkDistance, MeshHandling, ModelGeometry, ModelOptions, RobotCollisionModel,
+    CollisionLink, DECIDE_EPS_M, LinkDistance, MeshHandling, ModelGeometry, ModelOptions,
+    RobotCollisionModel, SphereSet,
 };
 pub use obstacle::{BackAndForth, Motion, ObstacleMotion, Sphere, SphereObstacle};
 pub use self_collision::{AllowedCollisionMatrix, DerivedAcm, PairReach, SelfCollision};

@@ -13,6 +13,9 @@ use crate::obstacle::bounded;
 use crate::shape::{CollisionShape, bounding_sphere_of_spheres};
 use crate::{CollisionError, HullSet, LinkHull, Result, Sphere, convert, mesh};
 
+mod clear;
+pub use clear::{DECIDE_EPS_M, SphereSet};
+
 /// What to do with a URDF `<mesh>` collision element.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub enum MeshHandling {
@@ -82,6 +85,92 @@ pub struct CollisionLink {
     /// How far the shapes reach beyond the hull (m): the hull's distance is at most the shapes'
     /// plus this, which lets the nearest-link search skip links early.
     hull_gap_m: f64,
+    /// A capsule enclosing the shapes (segment ends, link frame), grown by the hull's excess
+    /// like the bounding sphere: a tighter bound than the sphere for elongated links
+    /// ([`RobotCollisionModel::clear_of_unchecked`]).
+    capsule_m: [Point3<f64>; 2],
+    /// Its radius, m.
+    capsule_radius_m: f64,
+}
+
+/// Distance from `p` to the segment `a`–`b`.
+fn point_segment_distance(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
+    let ab = b - a;
+    let len_sq = ab.norm_squared();
+    let t = if len_sq > 0.0 {
+        ((p - a).dot(&ab) / len_sq).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p - (a + ab * t)).norm()
+}
+
+/// A capsule enclosing `shapes`: along the longest capsule or cylinder among them, its radius
+/// the farthest any shape reaches from that segment; the bounding sphere (`center`, `radius`)
+/// as a capsule of zero length where that is no narrower.
+fn enclosing_capsule(
+    shapes: &[CollisionShape],
+    center: Point3<f64>,
+    radius: f64,
+) -> ([Point3<f64>; 2], f64) {
+    use crate::ShapeKind;
+    let axis = |s: &CollisionShape| match s.kind() {
+        ShapeKind::Capsule { a_m, b_m, .. } => Some([*a_m, *b_m]),
+        ShapeKind::Cylinder {
+            link_from_shape,
+            half_length_m,
+            ..
+        } => Some([
+            link_from_shape * Point3::new(0.0, 0.0, -half_length_m),
+            link_from_shape * Point3::new(0.0, 0.0, *half_length_m),
+        ]),
+        _ => None,
+    };
+    let Some([a, b]) = shapes
+        .iter()
+        .filter_map(axis)
+        .max_by(|x, y| (x[1] - x[0]).norm().total_cmp(&(y[1] - y[0]).norm()))
+    else {
+        return ([center; 2], radius);
+    };
+    let from = |p: &Point3<f64>| point_segment_distance(p, &a, &b);
+    // the distance from a segment is convex: over a convex shape it peaks at a vertex (plus the
+    // radius of a rounded one)
+    let reach = shapes
+        .iter()
+        .map(|s| match s.kind() {
+            ShapeKind::Sphere { center_m, radius_m } => from(center_m) + radius_m,
+            ShapeKind::Capsule { a_m, b_m, radius_m } => from(a_m).max(from(b_m)) + radius_m,
+            ShapeKind::Cylinder {
+                link_from_shape,
+                radius_m,
+                half_length_m,
+            } => {
+                // within the capsule of its axis and radius
+                let end = |z: f64| from(&(link_from_shape * Point3::new(0.0, 0.0, z)));
+                end(*half_length_m).max(end(-half_length_m)) + radius_m
+            }
+            ShapeKind::Box {
+                link_from_shape,
+                half_extents_m: h,
+            } => (0..8)
+                .map(|k| {
+                    let sign = |bit: usize| if k & bit == 0 { 1.0 } else { -1.0 };
+                    from(
+                        &(link_from_shape
+                            * Point3::new(sign(1) * h.x, sign(2) * h.y, sign(4) * h.z)),
+                    )
+                })
+                .fold(0.0, f64::max),
+            ShapeKind::ConvexHull { .. } => from(&s.bounding_center_m()) + s.bounding_radius_m(),
+        })
+        .fold(0.0, f64::max);
+    let reach = reach * (1.0 + 1e-12) + 1e-12;
+    if reach < radius {
+        ([a, b], reach)
+    } else {
+        ([center; 2], radius)
+    }
 }
 
 impl CollisionLink {
@@ -92,6 +181,7 @@ impl CollisionLink {
             .map(|s| (s.bounding_center_m(), s.bounding_radius_m()))
             .collect();
         let (c, r) = bounding_sphere_of_spheres(&spheres);
+        let (capsule_m, capsule_radius_m) = enclosing_capsule(&shapes, c, r);
         Self {
             name: name.into(),
             shapes,
@@ -100,6 +190,8 @@ impl CollisionLink {
             hull: None,
             hull_excess_m: 0.0,
             hull_gap_m: 0.0,
+            capsule_m,
+            capsule_radius_m,
         }
     }
 
@@ -117,6 +209,7 @@ impl CollisionLink {
             })
             .fold(0.0, f64::max);
         self.bounding_radius_m += self.hull_excess_m;
+        self.capsule_radius_m += self.hull_excess_m;
         // The distance to the hull is convex, so over each shape it peaks at an extreme point.
         self.hull_gap_m = self
             .shapes
@@ -221,6 +314,11 @@ pub struct RobotCollisionModel {
     links: Vec<CollisionLink>,
     active: Vec<usize>,
     fitted_iiwa: bool,
+    /// The largest `hull_gap_m` of the links (0 without hulls), m.
+    max_hull_gap_m: f64,
+    /// Whether every shape's signed distance is closed-form (no mesh hull through parry's
+    /// iterative projection): the bounds of [`Self::clear_of_unchecked`] need it.
+    closed_form: bool,
 }
 
 /// The certified motion check consults a link's fitted hull when its primitives come closer to
@@ -395,10 +493,21 @@ impl RobotCollisionModel {
         let active = (0..links.len())
             .filter(|&i| !links[i].shapes.is_empty())
             .collect();
+        let max_hull_gap_m = links
+            .iter()
+            .filter(|l| l.hull.is_some())
+            .map(|l| l.hull_gap_m)
+            .fold(0.0, f64::max);
+        let closed_form = links
+            .iter()
+            .flat_map(|l| &l.shapes)
+            .all(|s| !matches!(s.kind(), crate::ShapeKind::ConvexHull { .. }));
         Self {
             links,
             active,
             fitted_iiwa: false,
+            max_hull_gap_m,
+            closed_form,
         }
     }
 

@@ -80,20 +80,26 @@ fn step(c: &mut Criterion) {
     }
     g.finish();
 
-    // Criterion reports the mean and median; planning time has a long tail, so print the
-    // median and p95 over 200 seeded resets too.
+    // Criterion's figure for a guided reset is the mean over the seeds it ran; planning time
+    // has a long tail, so print the median and p95 over 200 seeded resets too. Each seed's
+    // time is the least of three resets (the same plan each time): the machine's other work
+    // only ever adds to a reset's time.
     for mode in [GuidanceMode::Rrt, GuidanceMode::SpaceTime] {
         let mut env = ArmEnv::new(ArmEnvConfig::paper().with_guidance(mode)).unwrap();
         let mut t: Vec<f64> = (0..200u64)
             .map(|s| {
-                let t0 = std::time::Instant::now();
-                black_box(env.reset_episode(Some(1_000 + s)).unwrap().len());
-                t0.elapsed().as_secs_f64() * 1e3
+                (0..3)
+                    .map(|_| {
+                        let t0 = std::time::Instant::now();
+                        black_box(env.reset_episode(Some(1_000 + s)).unwrap().len());
+                        t0.elapsed().as_secs_f64() * 1e3
+                    })
+                    .fold(f64::INFINITY, f64::min)
             })
             .collect();
         t.sort_by(f64::total_cmp);
         eprintln!(
-            "reset_with_guidance/{mode:?} over 200 seeds: median {:.2} ms, p95 {:.2} ms, max {:.2} ms",
+            "reset_with_guidance/{mode:?} over 200 seeds (least of 3 resets each): median {:.2} ms, p95 {:.2} ms, max {:.2} ms",
             t[100], t[190], t[199]
         );
     }

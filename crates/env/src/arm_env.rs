@@ -108,6 +108,8 @@ pub struct ArmEnv {
     config: ArmEnvConfig,
     robot: Robot,
     model: RobotCollisionModel,
+    /// [`RobotCollisionModel::displacement_rates`] (the planner's certificates).
+    rates: Vec<f64>,
     space: JointSpace,
     ee_link: usize,
     lower: Vec<f64>,
@@ -283,6 +285,7 @@ impl ArmEnv {
             obs: Vec::with_capacity(obs_space_dim(dof, n_obs, config.observation)),
             obs_space,
             act_space,
+            rates: model.displacement_rates(&robot),
             robot,
             model,
             space,
@@ -385,6 +388,7 @@ impl ArmEnv {
             ee_link: self.ee_link,
             threshold_m: self.config.collision_margin_m + self.config.guidance.clearance_m,
             config: &self.config.guidance,
+            rates: &self.rates,
         }
     }
 

@@ -1,0 +1,60 @@
+//! A fixed reset workload for profilers (ignored by default): `VEER_PROFILE_RESETS` seeded
+//! resets (default 20, seeds 1000, 1001, ...) in guidance mode `VEER_PROFILE_MODE` (`rrt`,
+//! `spacetime`, `replan`, `residual` or `none`; default `rrt`), after one warm-up reset that
+//! builds what is built once per process. For instance
+//!
+//! ```text
+//! cargo test --release -p veer-env --test reset_profile --no-run
+//! valgrind --tool=callgrind target/release/deps/reset_profile-<hash> --ignored --test-threads 1
+//! ```
+
+use veer_env::{ArmEnv, ArmEnvConfig, GuidanceMode};
+
+#[test]
+#[ignore = "a profiling workload, not a check"]
+fn seeded_resets() {
+    let mode = match std::env::var("VEER_PROFILE_MODE").as_deref() {
+        Ok("none") => GuidanceMode::None,
+        Ok("spacetime") => GuidanceMode::SpaceTime,
+        Ok("replan") => GuidanceMode::Replan,
+        Ok("residual") => GuidanceMode::Residual,
+        _ => GuidanceMode::Rrt,
+    };
+    let resets: u64 = std::env::var("VEER_PROFILE_RESETS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20);
+    let mut env = ArmEnv::new(ArmEnvConfig::paper().with_guidance(mode)).unwrap();
+    env.reset_episode(Some(0)).unwrap();
+    let mut ok = 0;
+    for seed in 0..resets {
+        env.reset_episode(Some(1_000 + seed)).unwrap();
+        ok += env.summary().plan_ok as usize;
+    }
+    eprintln!("{mode:?}: {resets} resets, {ok} planned");
+}
+
+#[test]
+#[ignore = "timing"]
+fn timing_percentiles() {
+    for mode in [GuidanceMode::Rrt, GuidanceMode::SpaceTime] {
+        let mut env = ArmEnv::new(ArmEnvConfig::paper().with_guidance(mode)).unwrap();
+        env.reset_episode(Some(0)).unwrap();
+        let mut t: Vec<f64> = (0..200u64)
+            .map(|s| {
+                (0..3)
+                    .map(|_| {
+                        let t0 = std::time::Instant::now();
+                        env.reset_episode(Some(1_000 + s)).unwrap();
+                        t0.elapsed().as_secs_f64() * 1e3
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        t.sort_by(f64::total_cmp);
+        eprintln!(
+            "{mode:?}: median {:.3} ms, p95 {:.3} ms, max {:.3}",
+            t[100], t[190], t[199]
+        );
+    }
+}
