@@ -56,5 +56,80 @@ fn timing_percentiles() {
             "{mode:?}: median {:.3} ms, p95 {:.3} ms, max {:.3}",
             t[100], t[190], t[199]
         );
+        let mut once: Vec<f64> = (0..200u64)
+            .map(|s| {
+                let t0 = std::time::Instant::now();
+                env.reset_episode(Some(5_000 + s)).unwrap();
+                t0.elapsed().as_secs_f64() * 1e3
+            })
+            .collect();
+        let mean = once.iter().sum::<f64>() / 200.0;
+        once.sort_by(f64::total_cmp);
+        eprintln!(
+            "{mode:?} once each: median {:.3} ms, mean {mean:.3}, p95 {:.3} ms, max {:.3}",
+            once[100], once[190], once[199]
+        );
     }
+}
+
+/// A fixed stepping workload for profilers (ignored by default): an [`ArmBatch`] of 64 copies on
+/// one thread, `VEER_PROFILE_STEPS` batch steps (default 2,000) of seeded uniform actions,
+/// episodes auto-resetting as they end, in guidance mode `VEER_PROFILE_MODE` (default `none`).
+#[test]
+#[ignore = "a profiling workload, not a check"]
+fn batch_steps() {
+    use rand::{Rng, SeedableRng};
+    use veer_env::{ArmBatch, Autoreset, BatchStep};
+    let mode = match std::env::var("VEER_PROFILE_MODE").as_deref() {
+        Ok("rrt") => GuidanceMode::Rrt,
+        Ok("residual") => GuidanceMode::Residual,
+        _ => GuidanceMode::None,
+    };
+    let steps: usize = std::env::var("VEER_PROFILE_STEPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(2_000);
+    let n = 64;
+    let config = ArmEnvConfig::paper().with_guidance(mode);
+    let mut batch = ArmBatch::new(&config, n, 1, Autoreset::NextStep).unwrap();
+    let (od, ad) = (batch.obs_dim(), batch.act_dim());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let actions: Vec<f32> = (0..64 * n * ad)
+        .map(|_| rng.random_range(-1.0..=1.0))
+        .collect();
+    let (mut obs, mut final_obs) = (vec![0.0; n * od], vec![0.0; n * od]);
+    let (mut rewards, mut min_d, mut target_d) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let mut flags = vec![vec![false; n]; 4];
+    let seeds: Vec<Option<u64>> = (0..n as u64).map(Some).collect();
+    batch.reset(&seeds, &mut obs).unwrap();
+    let (mut ended, t0) = (0, std::time::Instant::now());
+    for k in 0..steps {
+        let a = &actions[(k % 64) * n * ad..(k % 64 + 1) * n * ad];
+        let [term, trunc, success, collision] = &mut flags[..] else {
+            unreachable!()
+        };
+        batch
+            .step(
+                a,
+                BatchStep {
+                    obs: &mut obs,
+                    rewards: &mut rewards,
+                    terminated: term,
+                    truncated: trunc,
+                    final_obs: &mut final_obs,
+                    success,
+                    collision,
+                    min_distance_m: &mut min_d,
+                    target_distance_m: &mut target_d,
+                },
+            )
+            .unwrap();
+        ended += term.iter().zip(trunc.iter()).filter(|(a, b)| **a || **b).count();
+    }
+    let s = t0.elapsed().as_secs_f64();
+    eprintln!(
+        "{mode:?}: {} copy-steps in {s:.2} s ({:.0}/s on one thread), {ended} episodes ended",
+        steps * n,
+        (steps * n) as f64 / s
+    );
 }

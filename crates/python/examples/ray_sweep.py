@@ -51,19 +51,33 @@ def known_variants(veer: str) -> list:
 
 
 @ray.remote(num_cpus=1)
-def train(veer: str, scenario: str, seed: int, steps: int, out: str, variants: list) -> dict:
+def train(veer: str, scenario: str, seed: int, steps: int, out: str, variants: list,
+          config: str | None = None) -> dict:
     """Trains (or resumes, or finds finished) one run; returns its summary.json."""
     algo, guidance, variant = parse_scenario(scenario, variants)
     cmd = [veer, "train", "--algo", algo, "--guidance", guidance, "--seed", str(seed),
            "--steps", str(steps), "--out", out, "--resume", "--threads", "1"]
+    if config:
+        cmd += ["--config", config]
     if variant:
         cmd += ["--variant", variant]
     log = Path(out) / f"{scenario}-seed{seed}.log"
     log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "a") as f:
-        done = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT)
-    if done.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed ({done.returncode}); see {log}")
+        proc = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT)
+        try:
+            code = proc.wait()
+        finally:
+            # cancelled (ray.cancel raises KeyboardInterrupt here): stop the run too; its
+            # checkpoints are written atomically, so the next sweep resumes from the last one
+            if proc.poll() is None:
+                proc.terminate()
+                try:
+                    proc.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+    if code != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed ({code}); see {log}")
     prefix = f"{scenario}__{algo}__{guidance}__{seed}__"
     runs = sorted(p for p in Path(out).glob(prefix + "*") if (p / "summary.json").exists())
     if not runs:
@@ -82,6 +96,8 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=100_000)
     ap.add_argument("--out", default="runs/ray")
     ap.add_argument("--address", default=None, help="Ray cluster address ('auto' on a cluster)")
+    ap.add_argument("--config", default=None,
+                    help="a TOML run configuration passed to every run (veer train --config)")
     args = ap.parse_args()
 
     veer = str(Path(args.veer).resolve())
@@ -93,17 +109,38 @@ def main() -> int:
     for s in args.scenarios:
         parse_scenario(s, variants)  # fail before anything starts
     out = str(Path(args.out).resolve())
+    config = str(Path(args.config).resolve()) if args.config else None
 
     ray.init(address=args.address)
     tasks = {
-        train.remote(veer, s, seed, args.steps, out, variants): (s, seed)
+        train.remote(veer, s, seed, args.steps, out, variants, config): (s, seed)
         for s in args.scenarios
         for seed in args.seeds
     }
-    failed = 0
     pending = list(tasks)
+    try:
+        failed = collect(tasks, pending)
+    except KeyboardInterrupt:
+        # Ctrl-C: cancel the tasks, which stop their runs (else they would train on, orphaned)
+        for ref in pending:
+            ray.cancel(ref)
+        ray.wait(pending, num_returns=len(pending), timeout=60)
+        print("interrupted: the same command resumes every unfinished run", file=sys.stderr)
+        return 130
+    report = subprocess.run([veer, "report", out])
+    return 1 if failed or report.returncode else 0
+
+
+def collect(tasks: dict, pending: list) -> int:
+    """Prints one JSON line per run as it finishes (removing it from `pending`); returns how
+    many failed."""
+    failed = 0
     while pending:
-        ready, pending = ray.wait(pending, num_returns=1)
+        # a timeout, so that Ctrl-C reaches this thread while it waits
+        ready, rest = ray.wait(pending, num_returns=1, timeout=1.0)
+        pending[:] = rest
+        if not ready:
+            continue
         scenario, seed = tasks[ready[0]]
         try:
             s = ray.get(ready[0])
@@ -116,8 +153,7 @@ def main() -> int:
         except Exception as e:  # one failed run does not stop the others
             failed += 1
             print(json.dumps({"scenario": scenario, "seed": seed, "error": str(e)}), flush=True)
-    report = subprocess.run([veer, "report", out])
-    return 1 if failed or report.returncode else 0
+    return failed
 
 
 if __name__ == "__main__":
