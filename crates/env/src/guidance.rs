@@ -88,7 +88,7 @@ pub(crate) struct Planning<'a> {
 }
 
 /// States whose clearance certificates [`CertifiedChecker`] keeps.
-const CERTIFICATES: usize = 8;
+const CERTIFICATES: usize = 16;
 
 /// Slack of a certificate, m: covers the rounding of the displacement bound (see
 /// [`DECIDE_EPS_M`]).
