@@ -124,7 +124,11 @@ fn batch_steps() {
                 },
             )
             .unwrap();
-        ended += term.iter().zip(trunc.iter()).filter(|(a, b)| **a || **b).count();
+        ended += term
+            .iter()
+            .zip(trunc.iter())
+            .filter(|(a, b)| **a || **b)
+            .count();
     }
     let s = t0.elapsed().as_secs_f64();
     eprintln!(
