@@ -93,18 +93,6 @@ pub struct CollisionLink {
     capsule_radius_m: f64,
 }
 
-/// Distance from `p` to the segment `a`–`b`.
-fn point_segment_distance(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
-    let ab = b - a;
-    let len_sq = ab.norm_squared();
-    let t = if len_sq > 0.0 {
-        ((p - a).dot(&ab) / len_sq).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (p - (a + ab * t)).norm()
-}
-
 /// A capsule enclosing `shapes`: along the longest capsule or cylinder among them, its radius
 /// the farthest any shape reaches from that segment; the bounding sphere (`center`, `radius`)
 /// as a capsule of zero length where that is no narrower.
@@ -133,37 +121,10 @@ fn enclosing_capsule(
     else {
         return ([center; 2], radius);
     };
-    let from = |p: &Point3<f64>| point_segment_distance(p, &a, &b);
-    // the distance from a segment is convex: over a convex shape it peaks at a vertex (plus the
-    // radius of a rounded one)
+    let ab = b - a;
     let reach = shapes
         .iter()
-        .map(|s| match s.kind() {
-            ShapeKind::Sphere { center_m, radius_m } => from(center_m) + radius_m,
-            ShapeKind::Capsule { a_m, b_m, radius_m } => from(a_m).max(from(b_m)) + radius_m,
-            ShapeKind::Cylinder {
-                link_from_shape,
-                radius_m,
-                half_length_m,
-            } => {
-                // within the capsule of its axis and radius
-                let end = |z: f64| from(&(link_from_shape * Point3::new(0.0, 0.0, z)));
-                end(*half_length_m).max(end(-half_length_m)) + radius_m
-            }
-            ShapeKind::Box {
-                link_from_shape,
-                half_extents_m: h,
-            } => (0..8)
-                .map(|k| {
-                    let sign = |bit: usize| if k & bit == 0 { 1.0 } else { -1.0 };
-                    from(
-                        &(link_from_shape
-                            * Point3::new(sign(1) * h.x, sign(2) * h.y, sign(4) * h.z)),
-                    )
-                })
-                .fold(0.0, f64::max),
-            ShapeKind::ConvexHull { .. } => from(&s.bounding_center_m()) + s.bounding_radius_m(),
-        })
+        .map(|s| s.max_of_distance_m(|p| clear::point_segment_distance(p, &a, &ab)))
         .fold(0.0, f64::max);
     let reach = reach * (1.0 + 1e-12) + 1e-12;
     if reach < radius {

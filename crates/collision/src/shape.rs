@@ -224,23 +224,30 @@ impl CollisionShape {
         frame_from_link: &Isometry3<f64>,
         axis: Option<&Vector3<f64>>,
     ) -> f64 {
-        let dist = |p: Point3<f64>| {
+        self.max_of_distance_m(|p| {
             let v = (frame_from_link * p).coords;
             match axis {
                 None => v.norm(),
                 Some(a) => (v - a * v.dot(a)).norm(),
             }
-        };
+        })
+    }
+
+    /// An upper bound of `dist` over the shape, for `dist` the distance (m) from a convex set
+    /// (a point, a line, a segment) to a point given in the link frame: exact for spheres,
+    /// capsules and boxes (such a distance is convex, so over a convex shape it peaks at a
+    /// vertex, plus the radius of a rounded one), the bounding sphere's for convex hulls.
+    pub(crate) fn max_of_distance_m(&self, dist: impl Fn(&Point3<f64>) -> f64) -> f64 {
         match &self.kind {
-            ShapeKind::Sphere { center_m, radius_m } => dist(*center_m) + radius_m,
-            ShapeKind::Capsule { a_m, b_m, radius_m } => dist(*a_m).max(dist(*b_m)) + radius_m,
+            ShapeKind::Sphere { center_m, radius_m } => dist(center_m) + radius_m,
+            ShapeKind::Capsule { a_m, b_m, radius_m } => dist(a_m).max(dist(b_m)) + radius_m,
             ShapeKind::Cylinder {
                 link_from_shape,
                 radius_m,
                 half_length_m,
             } => {
                 // each end disc lies within its radius of its centre
-                let end = |z: f64| dist(link_from_shape * Point3::new(0.0, 0.0, z));
+                let end = |z: f64| dist(&(link_from_shape * Point3::new(0.0, 0.0, z)));
                 end(*half_length_m).max(end(-half_length_m)) + radius_m
             }
             ShapeKind::Box {
@@ -250,10 +257,10 @@ impl CollisionShape {
                 .map(|k| {
                     let sign = |bit: usize| if k & bit == 0 { 1.0 } else { -1.0 };
                     let corner = Point3::new(sign(1) * h.x, sign(2) * h.y, sign(4) * h.z);
-                    dist(link_from_shape * corner)
+                    dist(&(link_from_shape * corner))
                 })
                 .fold(0.0, f64::max),
-            ShapeKind::ConvexHull { .. } => dist(self.bounding_center_m) + self.bounding_radius_m,
+            ShapeKind::ConvexHull { .. } => dist(&self.bounding_center_m) + self.bounding_radius_m,
         }
     }
 

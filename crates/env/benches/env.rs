@@ -1,4 +1,5 @@
-//! Environment speed: paper-mode step, vectorised scaling, reset cost with RRT guidance.
+//! Environment speed: paper-mode step, vectorised scaling, reset cost with RRT guidance, the
+//! batch of 64 copies with and without guidance.
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -6,7 +7,7 @@ use std::time::Duration;
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use veer_env::{ArmEnv, ArmEnvConfig, GuidanceMode, VecEnv};
+use veer_env::{ArmBatch, ArmEnv, ArmEnvConfig, Autoreset, BatchStep, GuidanceMode, VecEnv};
 use veer_rl::Environment;
 
 fn actions(n: usize) -> Vec<[f32; 7]> {
@@ -81,29 +82,80 @@ fn step(c: &mut Criterion) {
     g.finish();
 
     // Criterion's figure for a guided reset is the mean over the seeds it ran; planning time
-    // has a long tail, so print the median and p95 over 200 seeded resets too. Each seed's
-    // time is the least of three resets (the same plan each time): the machine's other work
-    // only ever adds to a reset's time.
+    // has a long tail, so print the median and p95 over 200 seeded resets too: each seed's
+    // time the least of three resets (the same plan each time; the machine's other work only
+    // ever adds to a reset's time), and one reset each of 200 other seeds.
     for mode in [GuidanceMode::Rrt, GuidanceMode::SpaceTime] {
         let mut env = ArmEnv::new(ArmEnvConfig::paper().with_guidance(mode)).unwrap();
-        let mut t: Vec<f64> = (0..200u64)
+        let mut reset_ms = |seed: u64| {
+            let t0 = std::time::Instant::now();
+            black_box(env.reset_episode(Some(seed)).unwrap().len());
+            t0.elapsed().as_secs_f64() * 1e3
+        };
+        let least: Vec<f64> = (0..200u64)
             .map(|s| {
                 (0..3)
-                    .map(|_| {
-                        let t0 = std::time::Instant::now();
-                        black_box(env.reset_episode(Some(1_000 + s)).unwrap().len());
-                        t0.elapsed().as_secs_f64() * 1e3
-                    })
+                    .map(|_| reset_ms(1_000 + s))
                     .fold(f64::INFINITY, f64::min)
             })
             .collect();
-        t.sort_by(f64::total_cmp);
-        eprintln!(
-            "reset_with_guidance/{mode:?} over 200 seeds (least of 3 resets each): median {:.2} ms, p95 {:.2} ms, max {:.2} ms",
-            t[100], t[190], t[199]
-        );
+        let once: Vec<f64> = (0..200u64).map(|s| reset_ms(5_000 + s)).collect();
+        for (what, mut t) in [("least of 3 resets each", least), ("one reset each", once)] {
+            let mean = t.iter().sum::<f64>() / t.len() as f64;
+            t.sort_by(f64::total_cmp);
+            eprintln!(
+                "reset_with_guidance/{mode:?} over 200 seeds ({what}): median {:.2} ms, mean {mean:.2} ms, p95 {:.2} ms, max {:.2} ms",
+                t[100], t[190], t[199]
+            );
+        }
     }
 }
 
-criterion_group!(benches, step);
+/// [`ArmBatch`] of 64 copies on one thread, with and without guidance: one batch step per
+/// iteration, the auto-resets of the copies whose episodes end included.
+fn batch(c: &mut Criterion) {
+    let n = 64;
+    let acts: Vec<f32> = actions(64 * n).into_iter().flatten().collect();
+    let mut g = c.benchmark_group("arm_batch_64_copies");
+    for mode in [GuidanceMode::None, GuidanceMode::Rrt] {
+        let config = ArmEnvConfig::paper().with_guidance(mode);
+        let mut batch = ArmBatch::new(&config, n, 1, Autoreset::NextStep).unwrap();
+        let (od, ad) = (batch.obs_dim(), batch.act_dim());
+        let (mut obs, mut final_obs) = (vec![0.0; n * od], vec![0.0; n * od]);
+        let (mut rewards, mut min_d, mut target_d) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let (mut term, mut trunc, mut success, mut collision) = (
+            vec![false; n],
+            vec![false; n],
+            vec![false; n],
+            vec![false; n],
+        );
+        let seeds: Vec<Option<u64>> = (0..n as u64).map(Some).collect();
+        batch.reset(&seeds, &mut obs).unwrap();
+        let mut k = 0;
+        g.bench_function(format!("{mode:?}"), |b| {
+            b.iter(|| {
+                k = (k + 1) % 64;
+                batch
+                    .step(
+                        &acts[k * n * ad..(k + 1) * n * ad],
+                        BatchStep {
+                            obs: &mut obs,
+                            rewards: &mut rewards,
+                            terminated: &mut term,
+                            truncated: &mut trunc,
+                            final_obs: &mut final_obs,
+                            success: &mut success,
+                            collision: &mut collision,
+                            min_distance_m: &mut min_d,
+                            target_distance_m: &mut target_d,
+                        },
+                    )
+                    .unwrap()
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, step, batch);
 criterion_main!(benches);

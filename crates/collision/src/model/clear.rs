@@ -118,7 +118,7 @@ fn segment_segment_lower_bound(
 
 /// Distance from `p` to the segment `a`–`a + ab`.
 #[inline]
-fn point_segment_distance(p: &Point3<f64>, a: &Point3<f64>, ab: &Vector3<f64>) -> f64 {
+pub(super) fn point_segment_distance(p: &Point3<f64>, a: &Point3<f64>, ab: &Vector3<f64>) -> f64 {
     let len_sq = ab.norm_squared();
     let ap = p - a;
     let t = if len_sq > 0.0 {
