@@ -1,6 +1,6 @@
 //! [`RobotCollisionModel`]: a robot's collision shapes per link, and robot-vs-sphere queries.
 
-use nalgebra::{Isometry3, Point3};
+use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d_f64::math::Pose;
 use parry3d_f64::query;
 use parry3d_f64::shape::Ball;
@@ -12,6 +12,17 @@ use std::sync::Arc;
 use crate::obstacle::bounded;
 use crate::shape::{CollisionShape, bounding_sphere_of_spheres};
 use crate::{CollisionError, HullSet, LinkHull, Result, Sphere, convert, mesh};
+
+/// Most active links the nearest-link search orders by their bounding spheres (on the stack).
+const NEAREST_FIRST_MAX: usize = 16;
+
+/// How much the search lowers a world-frame bounding-sphere bound to keep it below the
+/// link-frame one despite rounding (about 1e-15 m), m.
+const BOUND_MARGIN_M: f64 = 1e-9;
+
+/// Per active link, a world-frame capsule segment (start, start to end): see
+/// [`RobotCollisionModel::world_capsules`].
+type WorldCapsules = [(Point3<f64>, Vector3<f64>); NEAREST_FIRST_MAX];
 
 mod clear;
 pub use clear::{DECIDE_EPS_M, SphereSet};
@@ -82,9 +93,6 @@ pub struct CollisionLink {
     /// How far the hull pokes out of the shapes (m, 0 when they enclose it): their distances
     /// are lowered by it, so that they stay lower bounds of the hull's.
     hull_excess_m: f64,
-    /// How far the shapes reach beyond the hull (m): the hull's distance is at most the shapes'
-    /// plus this, which lets the nearest-link search skip links early.
-    hull_gap_m: f64,
     /// A capsule enclosing the shapes (segment ends, link frame), grown by the hull's excess
     /// like the bounding sphere: a tighter bound than the sphere for elongated links
     /// ([`RobotCollisionModel::clear_of_unchecked`]).
@@ -150,7 +158,6 @@ impl CollisionLink {
             bounding_radius_m: r,
             hull: None,
             hull_excess_m: 0.0,
-            hull_gap_m: 0.0,
             capsule_m,
             capsule_radius_m,
         }
@@ -171,18 +178,6 @@ impl CollisionLink {
             .fold(0.0, f64::max);
         self.bounding_radius_m += self.hull_excess_m;
         self.capsule_radius_m += self.hull_excess_m;
-        // The distance to the hull is convex, so over each shape it peaks at an extreme point.
-        self.hull_gap_m = self
-            .shapes
-            .iter()
-            .map(|s| {
-                let (pts, spacing) = s.extreme_points();
-                pts.iter()
-                    .map(|p| hull.shape().signed_distance_to_point(p))
-                    .fold(0.0, f64::max)
-                    + spacing
-            })
-            .fold(0.0, f64::max);
         self.hull = Some(hull);
         self
     }
@@ -275,8 +270,6 @@ pub struct RobotCollisionModel {
     links: Vec<CollisionLink>,
     active: Vec<usize>,
     fitted_iiwa: bool,
-    /// The largest `hull_gap_m` of the links (0 without hulls), m.
-    max_hull_gap_m: f64,
     /// Whether every shape's signed distance is closed-form (no mesh hull through parry's
     /// iterative projection): the bounds of [`Self::clear_of_unchecked`] need it.
     closed_form: bool,
@@ -454,11 +447,6 @@ impl RobotCollisionModel {
         let active = (0..links.len())
             .filter(|&i| !links[i].shapes.is_empty())
             .collect();
-        let max_hull_gap_m = links
-            .iter()
-            .filter(|l| l.hull.is_some())
-            .map(|l| l.hull_gap_m)
-            .fold(0.0, f64::max);
         let closed_form = links
             .iter()
             .flat_map(|l| &l.shapes)
@@ -467,7 +455,6 @@ impl RobotCollisionModel {
             links,
             active,
             fitted_iiwa: false,
-            max_hull_gap_m,
             closed_form,
         }
     }
@@ -620,8 +607,9 @@ impl RobotCollisionModel {
         poses: &[Isometry3<f64>],
         spheres: &[Sphere],
     ) -> f64 {
+        let capsules = self.world_capsules(poses);
         spheres.iter().fold(f64::INFINITY, |best, s| {
-            self.sphere_min_below(poses, s, best)
+            self.sphere_min_below(poses, &capsules, s, best)
         })
     }
 
@@ -653,60 +641,99 @@ impl RobotCollisionModel {
         spheres: &[Sphere],
         out: &mut [f64],
     ) {
+        let capsules = self.world_capsules(poses);
         for (s, o) in spheres.iter().zip(out.iter_mut()) {
-            *o = self.sphere_min_below(poses, s, f64::INFINITY);
+            *o = self.sphere_min_below(poses, &capsules, s, f64::INFINITY);
         }
     }
 
-    /// The arm's minimum signed distance to sphere `s`, or `best` when nothing is nearer (m).
-    ///
-    /// Two passes: the primitives' distances of every link the bounding spheres cannot rule out,
-    /// then the fitted hulls of the nearest links in order, until the next link's primitive
-    /// bound (which the hull only raises) is no nearer than the best so far. Usually one or
-    /// two hulls are consulted.
+    /// The world-frame enclosing capsules (segment start, segment) of the first
+    /// [`NEAREST_FIRST_MAX`] active links, shared by the spheres of one query.
     #[inline]
-    fn sphere_min_below(&self, poses: &[Isometry3<f64>], s: &Sphere, mut best: f64) -> f64 {
-        const MAX: usize = 16;
-        let mut cand = [(0.0, 0usize, Point3::origin()); MAX];
-        let mut n = 0;
-        // the least upper bound so far: no link farther than it can be the nearest
-        let mut upper = best;
-        for &l in &self.active {
-            let link = &self.links[l];
-            let p = poses[l].inverse_transform_point(&s.center_m);
-            let lb = (p - link.bounding_center_m).norm() - link.bounding_radius_m - s.radius_m;
-            if lb >= upper {
-                continue;
-            }
-            if link.hull.is_none() || n == MAX {
-                let d = link.signed_distance_to_point(&p) - s.radius_m;
-                best = best.min(d);
-                upper = upper.min(d);
-                continue;
-            }
-            let d = link.signed_distance_refined_below(&p, f64::NEG_INFINITY) - s.radius_m;
-            if d < upper {
-                cand[n] = (d, l, p);
-                n += 1;
-                upper = upper.min(d + link.hull_excess_m + link.hull_gap_m);
-            }
+    fn world_capsules(&self, poses: &[Isometry3<f64>]) -> WorldCapsules {
+        let mut c = [(Point3::origin(), Vector3::zeros()); NEAREST_FIRST_MAX];
+        for (c, &l) in c.iter_mut().zip(&self.active) {
+            let [a, b] = self.links[l].capsule_m;
+            let a = poses[l] * a;
+            *c = (a, poses[l] * b - a);
         }
-        let cand = &mut cand[..n];
-        cand.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-        for &(d, l, p) in cand.iter() {
-            if d >= best {
+        c
+    }
+
+    /// The arm's minimum signed distance to sphere `s`, or `best` when nothing is nearer (m):
+    /// exactly the least over the active links of their values (the primitives' distance, raised
+    /// by the fitted hull's bounds where there is one).
+    ///
+    /// The links are visited nearest enclosing capsule first (world frame, `capsules`), and the
+    /// search stops at the first whose capsule is no nearer than the best so far: the capsule
+    /// encloses the primitives, grown by the hull's excess, so a link's value is never below its
+    /// bound. Usually one or two links are evaluated. With more active links than
+    /// [`NEAREST_FIRST_MAX`], the rest are visited in order after them.
+    #[inline]
+    fn sphere_min_below(
+        &self,
+        poses: &[Isometry3<f64>],
+        capsules: &WorldCapsules,
+        s: &Sphere,
+        mut best: f64,
+    ) -> f64 {
+        let n = self.active.len().min(NEAREST_FIRST_MAX);
+        let mut bound = [f64::INFINITY; NEAREST_FIRST_MAX];
+        for ((b, (a, ab)), &l) in bound.iter_mut().zip(capsules).zip(&self.active[..n]) {
+            // the world-frame bound differs from the link frame's by rounding: lowered by a
+            // margin far above it, it stays a lower bound
+            *b = clear::point_segment_distance(&s.center_m, a, ab)
+                - self.links[l].capsule_radius_m
+                - s.radius_m
+                - BOUND_MARGIN_M;
+        }
+        loop {
+            let (i, b) = bound[..n]
+                .iter()
+                .enumerate()
+                .fold(
+                    (0, f64::INFINITY),
+                    |a, (i, &b)| if b < a.1 { (i, b) } else { a },
+                );
+            if b >= best {
                 break;
             }
-            if let Some(h) = &self.links[l].hull {
-                // the map can only raise the planes' bound: skip it when that is no nearer
-                let known = d + s.radius_m;
-                let b = h.planes_bound(&p, known);
-                if b - s.radius_m < best {
-                    best = best.min(h.map_bound(&p, known, b) - s.radius_m);
-                }
+            bound[i] = f64::INFINITY;
+            best = self.link_value_below(poses, self.active[i], s, best);
+        }
+        for &l in &self.active[n..] {
+            let link = &self.links[l];
+            let p = poses[l].inverse_transform_point(&s.center_m);
+            if (p - link.bounding_center_m).norm() - link.bounding_radius_m - s.radius_m < best {
+                best = self.link_value_below(poses, l, s, best);
             }
         }
         best
+    }
+
+    /// The least of `best` and link `l`'s value for sphere `s` (m). The value is at least the
+    /// primitives' distance lowered by the hull's excess (`d`), and the hull's map is consulted
+    /// only where its planes' bound is below `best`: neither step can change the least.
+    #[inline]
+    fn link_value_below(&self, poses: &[Isometry3<f64>], l: usize, s: &Sphere, best: f64) -> f64 {
+        let link = &self.links[l];
+        let p = poses[l].inverse_transform_point(&s.center_m);
+        let d = link.signed_distance_refined_below(&p, f64::NEG_INFINITY) - s.radius_m;
+        if d >= best {
+            return best;
+        }
+        match &link.hull {
+            None => d,
+            Some(h) => {
+                let known = d + s.radius_m;
+                let b = h.planes_bound(&p, known);
+                if b - s.radius_m < best {
+                    best.min(h.map_bound(&p, known, b) - s.radius_m)
+                } else {
+                    best
+                }
+            }
+        }
     }
 
     /// Minimum signed distance of link `l` to any of `spheres` (m) in each of `L` poses of it

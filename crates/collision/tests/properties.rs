@@ -101,6 +101,40 @@ proptest! {
         }
     }
 
+    /// The nearest-link search (nearest enclosing capsule first, stopping on bounds) gives the
+    /// least of every link's distance, for each sphere and for all of them, on the fitted and
+    /// the primitive models, spheres near the arm and inside it included.
+    #[test]
+    fn nearest_link_search_is_the_least_over_all_links(
+        q in proptest::collection::vec(-2.0f64..2.0, 7),
+        c in proptest::collection::vec(arr3(-0.9, 0.9), 1..4),
+        rs in 0.02f64..0.3,
+    ) {
+        let robot = Robot::kuka_iiwa();
+        let poses = robot.fk_vec(&q).unwrap();
+        let spheres: Vec<Sphere> = c
+            .iter()
+            .map(|c| Sphere::new(Point3::new(c[0], c[1], c[2] + 0.6), rs))
+            .collect();
+        for geometry in [ModelGeometry::Fitted, ModelGeometry::Primitives] {
+            let options = ModelOptions { geometry, ..ModelOptions::default() };
+            let model = RobotCollisionModel::from_robot_with(&robot, &options).unwrap();
+            let mut per_link = vec![0.0; model.num_links()];
+            let mut per_sphere = vec![0.0; spheres.len()];
+            model.per_sphere_min_signed_distance(&poses, &spheres, &mut per_sphere).unwrap();
+            let mut least = f64::INFINITY;
+            for (s, &got) in spheres.iter().zip(&per_sphere) {
+                model.link_distances(&poses, s, &mut per_link).unwrap();
+                let want = per_link.iter().copied().fold(f64::INFINITY, f64::min);
+                // the search adds the sphere's radius back to one bound: rounding, no more
+                prop_assert!((got - want).abs() < 1e-12, "{:?}: {} against {}", geometry, got, want);
+                least = least.min(want);
+            }
+            let all = model.min_signed_distance(&poses, &spheres).unwrap();
+            prop_assert!((all - least).abs() < 1e-12, "{:?}: {} against {}", geometry, all, least);
+        }
+    }
+
     #[test]
     fn invariant_under_common_rigid_motion(
         q in proptest::collection::vec(-2.0f64..2.0, 7), c in arr3(-0.9, 0.9), rs in 0.05f64..0.2,

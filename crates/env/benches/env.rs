@@ -111,15 +111,18 @@ fn step(c: &mut Criterion) {
     }
 }
 
-/// [`ArmBatch`] of 64 copies on one thread, with and without guidance: one batch step per
-/// iteration, the auto-resets of the copies whose episodes end included.
+/// [`ArmBatch`] of 64 copies on one and on two threads, with and without guidance: one batch
+/// step per iteration, the auto-resets of the copies whose episodes end included.
 fn batch(c: &mut Criterion) {
     let n = 64;
     let acts: Vec<f32> = actions(64 * n).into_iter().flatten().collect();
     let mut g = c.benchmark_group("arm_batch_64_copies");
-    for mode in [GuidanceMode::None, GuidanceMode::Rrt] {
+    for (mode, threads) in [GuidanceMode::None, GuidanceMode::Rrt]
+        .into_iter()
+        .flat_map(|m| [(m, 1), (m, 2)])
+    {
         let config = ArmEnvConfig::paper().with_guidance(mode);
-        let mut batch = ArmBatch::new(&config, n, 1, Autoreset::NextStep).unwrap();
+        let mut batch = ArmBatch::new(&config, n, threads, Autoreset::NextStep).unwrap();
         let (od, ad) = (batch.obs_dim(), batch.act_dim());
         let (mut obs, mut final_obs) = (vec![0.0; n * od], vec![0.0; n * od]);
         let (mut rewards, mut min_d, mut target_d) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
@@ -132,7 +135,7 @@ fn batch(c: &mut Criterion) {
         let seeds: Vec<Option<u64>> = (0..n as u64).map(Some).collect();
         batch.reset(&seeds, &mut obs).unwrap();
         let mut k = 0;
-        g.bench_function(format!("{mode:?}"), |b| {
+        g.bench_function(format!("{mode:?}/threads_{threads}"), |b| {
             b.iter(|| {
                 k = (k + 1) % 64;
                 batch

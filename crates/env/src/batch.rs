@@ -2,10 +2,11 @@
 //! per step, one thread pool, and the two auto-reset conventions of Gymnasium's vector
 //! environments and Stable-Baselines3's `VecEnv`.
 
-use rayon::prelude::*;
+use std::sync::Mutex;
 
 use veer_rl::Environment;
 
+use crate::team::Team;
 use crate::{ArmEnv, ArmEnvConfig, EnvError, Result};
 
 /// When a copy whose episode ended starts its next one.
@@ -58,14 +59,15 @@ struct Row {
     target_distance_m: f64,
 }
 
-/// `len` copies of one scenario, stepped on a pool of threads. Each copy is an [`ArmEnv`] with
-/// its own random streams, so results do not depend on the number of threads.
+/// `len` copies of one scenario, stepped on a team of threads (the caller's among them), one
+/// contiguous run of copies each. Each copy is an [`ArmEnv`] with its own random streams, so
+/// results do not depend on the number of threads.
 pub struct ArmBatch {
     envs: Vec<ArmEnv>,
     rows: Vec<Row>,
     started: bool,
     autoreset: Autoreset,
-    pool: rayon::ThreadPool,
+    team: Team,
     obs_dim: usize,
     act_dim: usize,
 }
@@ -88,13 +90,14 @@ impl ArmBatch {
         let envs = (0..len)
             .map(|_| ArmEnv::new(config.clone()))
             .collect::<Result<Vec<_>>>()?;
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .map_err(|e| EnvError::InvalidConfig {
-                field: "threads",
-                reason: e.to_string(),
-            })?;
+        let threads = match threads {
+            0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            t => t,
+        };
+        let team = Team::new(threads.min(len)).map_err(|e| EnvError::InvalidConfig {
+            field: "threads",
+            reason: e.to_string(),
+        })?;
         let obs_dim = envs[0].observation_space().dim();
         let act_dim = envs[0].q().len();
         Ok(ArmBatch {
@@ -102,7 +105,7 @@ impl ArmBatch {
             started: false,
             envs,
             autoreset,
-            pool,
+            team,
             obs_dim,
             act_dim,
         })
@@ -150,23 +153,28 @@ impl ArmBatch {
         }
         self.check_len("obs", obs.len(), n * self.obs_dim)?;
         let od = self.obs_dim;
-        let chunk = n.div_ceil(self.pool.current_num_threads().max(1));
-        let run = |first: usize, envs: &mut [ArmEnv], obs: &mut [f32]| {
-            for (i, (env, o)) in envs.iter_mut().zip(obs.chunks_mut(od)).enumerate() {
-                o.copy_from_slice(env.reset_episode(seeds.get(first + i).copied().flatten())?);
-            }
-            Ok::<_, EnvError>(())
-        };
-        let envs = &mut self.envs;
-        if chunk >= n {
-            run(0, envs, obs)?;
-        } else {
-            self.pool.install(|| {
-                envs.par_chunks_mut(chunk)
-                    .zip(obs.par_chunks_mut(chunk * od))
-                    .enumerate()
-                    .try_for_each(|(c, (e, o))| run(c * chunk, e, o))
-            })?;
+        let chunk = n.div_ceil(self.team.threads());
+        let parts: Vec<_> = self
+            .envs
+            .chunks_mut(chunk)
+            .zip(obs.chunks_mut(chunk * od))
+            .map(|(e, o)| Mutex::new((e, o, Ok::<(), EnvError>(()))))
+            .collect();
+        self.team.run(&|part| {
+            let Some(p) = parts.get(part) else { return };
+            let (envs, obs, result) = &mut *p.lock().unwrap_or_else(|e| e.into_inner());
+            *result = envs
+                .iter_mut()
+                .zip(obs.chunks_mut(od))
+                .enumerate()
+                .try_for_each(|(i, (env, o))| {
+                    let seed = seeds.get(part * chunk + i).copied().flatten();
+                    o.copy_from_slice(env.reset_episode(seed)?);
+                    Ok(())
+                });
+        });
+        for p in parts {
+            p.into_inner().unwrap_or_else(|e| e.into_inner()).2?;
         }
         self.rows.iter_mut().for_each(|r| r.needs_reset = false);
         self.started = true;
@@ -208,34 +216,29 @@ impl ArmBatch {
             });
         }
         let same_step = self.autoreset == Autoreset::SameStep;
-        // One contiguous chunk of copies per thread; the caller's thread alone for one thread
-        // or one copy (waking a pool costs more than stepping a copy).
-        let chunk = n.div_ceil(self.pool.current_num_threads().max(1));
-        let run =
-            |envs: &mut [ArmEnv], rows: &mut [Row], a: &[f32], o: &mut [f32], fo: &mut [f32]| {
-                for ((((env, row), a), o), fo) in envs
-                    .iter_mut()
-                    .zip(rows.iter_mut())
-                    .zip(a.chunks(ad))
-                    .zip(o.chunks_mut(od))
-                    .zip(fo.chunks_mut(od))
-                {
-                    step_one(env, row, a, o, fo, same_step)?;
-                }
-                Ok::<_, EnvError>(())
-            };
-        let (envs, rows) = (&mut self.envs, &mut self.rows);
-        if chunk >= n {
-            run(envs, rows, actions, out.obs, out.final_obs)?;
-        } else {
-            self.pool.install(|| {
-                envs.par_chunks_mut(chunk)
-                    .zip(rows.par_chunks_mut(chunk))
-                    .zip(actions.par_chunks(chunk * ad))
-                    .zip(out.obs.par_chunks_mut(chunk * od))
-                    .zip(out.final_obs.par_chunks_mut(chunk * od))
-                    .try_for_each(|((((e, r), a), o), fo)| run(e, r, a, o, fo))
-            })?;
+        let chunk = n.div_ceil(self.team.threads());
+        let parts: Vec<_> = self
+            .envs
+            .chunks_mut(chunk)
+            .zip(self.rows.chunks_mut(chunk))
+            .zip(actions.chunks(chunk * ad))
+            .zip(out.obs.chunks_mut(chunk * od))
+            .zip(out.final_obs.chunks_mut(chunk * od))
+            .map(|((((e, r), a), o), fo)| Mutex::new((e, r, a, o, fo, Ok::<(), EnvError>(()))))
+            .collect();
+        self.team.run(&|part| {
+            let Some(p) = parts.get(part) else { return };
+            let (envs, rows, a, o, fo, result) = &mut *p.lock().unwrap_or_else(|e| e.into_inner());
+            *result = envs
+                .iter_mut()
+                .zip(rows.iter_mut())
+                .zip(a.chunks(ad))
+                .zip(o.chunks_mut(od))
+                .zip(fo.chunks_mut(od))
+                .try_for_each(|((((env, row), a), o), fo)| step_one(env, row, a, o, fo, same_step));
+        });
+        for p in parts {
+            p.into_inner().unwrap_or_else(|e| e.into_inner()).5?;
         }
         for (i, row) in self.rows.iter().enumerate() {
             out.rewards[i] = row.reward;

@@ -25,6 +25,7 @@ mod error;
 mod guidance;
 mod policy;
 mod reward;
+mod team;
 mod vec_env;
 
 pub use arm_env::{ArmEnv, EpisodeSummary, Outcome, StepInfo};

@@ -6,24 +6,19 @@
 //! pairs are far enough apart that the link's bounding sphere or enclosing capsule, against a
 //! sphere or a capsule around a run of spheres, settles them without the link's shapes.
 //!
-//! Why the answer is the same. The minimum is over the values the full query computes for the
-//! pairs it does not prune: for a link without a fitted hull its primitives' signed distance
-//! (`d`), for one with a hull the hull's lower bound raised from `d` (never below `d`, up to
-//! rounding). Every value is at least `d`, and `d` at least the distance from the sphere to the
-//! link's bounding sphere or capsule (both enclose the shapes, grown by the hull's excess).
+//! Why the answer is the same. The full query is the least, over all link–sphere pairs, of
+//! their values: for a link without a fitted hull its primitives' signed distance (`d`), for
+//! one with a hull the hull's lower bound raised from `d` (never below `d`, up to rounding). It
+//! skips a pair only on a bound that is no nearer than a value it already has. Every value is
+//! at least `d`, and `d` at least the distance from the sphere to the link's bounding sphere or
+//! capsule (both enclose the shapes, grown by the hull's excess).
 //!
 //! - *Clear.* Every pair is bounded above the threshold by more than [`DECIDE_EPS_M`] (by those
 //!   enclosing volumes, or `d`), or has the very value the full query would compute (same
-//!   inputs, same operations, same bits) above it. Then whichever values the full query keeps,
-//!   their minimum is above the threshold.
-//! - *Not clear.* Some pair's value `v` is below the threshold by more than [`DECIDE_EPS_M`].
-//!   The full query keeps it, or skips it because something it keeps is no farther: a link's
-//!   value, or a hull link's refined value, which is at most its primitives' distance plus the
-//!   link's hull gap (the bound the query prunes with) where the sphere's centre is outside the
-//!   primitives, and at most the hull gap minus the radius where it is inside. So the minimum is
-//!   at most `v` whenever every hull gap is below the smallest sphere radius plus the threshold
-//!   (checked; otherwise, and in the ambiguous band around the threshold, the full query
-//!   answers).
+//!   inputs, same operations, same bits) above it. Then the least value is above the threshold.
+//! - *Not clear.* Some pair's value `v` is below the threshold by more than [`DECIDE_EPS_M`];
+//!   the least value is at most `v`. In the ambiguous band around the threshold the full query
+//!   answers.
 //!
 //! The per-link clearances that [`RobotCollisionModel::clear_of_unchecked`] can report are lower
 //! bounds of the primitives' distance `d` over the spheres. `d` is the distance from the sphere's
@@ -46,10 +41,6 @@ const SUBGROUP_MAX: usize = 8;
 
 /// A group's capsule may be this much wider than its widest sphere (else the run is split).
 const GROUP_SLACK: f64 = 1.5;
-
-/// Most candidate links the full query ranks per sphere (`sphere_min_below`'s `MAX`): with more
-/// active links its answer takes another path, which the bounds here do not mirror.
-const FULL_QUERY_CANDIDATES: usize = 16;
 
 /// A run of consecutive spheres of a [`SphereSet`] (`start..end`, or subgroups `start..end` of
 /// a group) and a capsule (segment `a`–`a + ab`, `radius`) enclosing every one of them.
@@ -151,7 +142,6 @@ pub struct SphereSet {
     groups: Vec<Group>,
     /// Parts of runs, over `spheres`.
     subgroups: Vec<Group>,
-    min_radius_m: f64,
 }
 
 impl SphereSet {
@@ -166,10 +156,6 @@ impl SphereSet {
     pub fn assign(&mut self, spheres: &[Sphere]) {
         self.spheres.clear();
         self.spheres.extend_from_slice(spheres);
-        self.min_radius_m = spheres
-            .iter()
-            .map(|s| s.radius_m)
-            .fold(f64::INFINITY, f64::min);
         self.groups.clear();
         self.subgroups.clear();
         let mut start = 0;
@@ -296,16 +282,11 @@ impl RobotCollisionModel {
         mut clearance: Option<&mut [f64]>,
     ) -> Option<bool> {
         // mesh hulls' distances come from an iterative projection, not within the slack
-        if self.active.len() > FULL_QUERY_CANDIDATES
-            || !self.closed_form
-            || !threshold_m.is_finite()
-        {
+        if !self.closed_form || !threshold_m.is_finite() {
             return None;
         }
         let hi = threshold_m + DECIDE_EPS_M;
         let lo = threshold_m - DECIDE_EPS_M;
-        // "Not clear" from one pair holds when no hull gap can hide a nearer link.
-        let may_refute = self.max_hull_gap_m < set.min_radius_m + lo;
         for &l in links {
             let link = &self.links[l];
             let pose = &poses[l];
@@ -379,7 +360,7 @@ impl RobotCollisionModel {
                         if v > threshold_m {
                             continue;
                         }
-                        return (may_refute && v <= lo).then_some(false);
+                        return (v <= lo).then_some(false);
                     }
                 }
             }
@@ -533,8 +514,6 @@ mod tests {
             clear > 1000 && blocked > 1000,
             "{clear} clear, {blocked} blocked"
         );
-        // the fitted iiwa's hull gaps are small enough to refute on one pair
-        assert!(model.max_hull_gap_m < 0.06, "{}", model.max_hull_gap_m);
         assert!(decided.iter().all(|&n| n > 500), "{decided:?}");
     }
 
