@@ -1,5 +1,5 @@
 //! Many copies of the arm scene stepped together into flat, caller-owned buffers: no allocation
-//! per step, one thread pool, and the two auto-reset conventions of Gymnasium's vector
+//! per step, one team of threads, and the two auto-reset conventions of Gymnasium's vector
 //! environments and Stable-Baselines3's `VecEnv`.
 
 use std::sync::Mutex;
