@@ -1,6 +1,6 @@
-//! Many copies of the arm scene stepped together into flat, caller-owned buffers: no allocation
-//! per step, one team of threads, and the two auto-reset conventions of Gymnasium's vector
-//! environments and Stable-Baselines3's `VecEnv`.
+//! Many copies of the arm scene stepped together into flat, caller-owned buffers (a step
+//! allocates only the list of its threads' parts), one team of threads, and the two auto-reset
+//! conventions of Gymnasium's vector environments and Stable-Baselines3's `VecEnv`.
 
 use std::sync::Mutex;
 
