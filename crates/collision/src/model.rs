@@ -13,11 +13,11 @@ use crate::obstacle::bounded;
 use crate::shape::{CollisionShape, bounding_sphere_of_spheres};
 use crate::{CollisionError, HullSet, LinkHull, Result, Sphere, convert, mesh};
 
-/// Most active links the nearest-link search orders by their bounding spheres (on the stack).
+/// Most active links the nearest-link search orders by their enclosing capsules (on the stack).
 const NEAREST_FIRST_MAX: usize = 16;
 
-/// How much the search lowers a world-frame bounding-sphere bound to keep it below the
-/// link-frame one despite rounding (about 1e-15 m), m.
+/// How much the search lowers a world-frame capsule bound to keep it below the link-frame
+/// distance despite rounding (about 1e-15 m), m.
 const BOUND_MARGIN_M: f64 = 1e-9;
 
 /// Per active link, a world-frame capsule segment (start, start to end): see

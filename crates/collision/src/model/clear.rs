@@ -341,7 +341,7 @@ impl RobotCollisionModel {
                             clear = clear.min(lb);
                             continue;
                         }
-                        // From here on, what `sphere_min_below` computes for the pair,
+                        // From here on, what `link_value_below` computes for the pair,
                         // operation for operation.
                         let p = pose.inverse_transform_point(&s.center_m);
                         let d =
