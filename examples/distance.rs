@@ -1,20 +1,27 @@
 //! Robot-vs-sphere signed distances from stdin.
 //!
-//! Usage: `cargo run --release --example distance [URDF] < cases.txt`, where each input line is
-//! `q1 .. qN cx cy cz r` (rad, m). The built-in KUKA iiwa is used when no URDF is given.
+//! Usage: `cargo run --release --example distance -- [URDF] [--geometry fitted|primitives|hulls]
+//! < cases.txt`, where each input line is `q1 .. qN cx cy cz r` (rad, m). The built-in KUKA iiwa
+//! is used when no URDF is given.
 //! Prints one JSON line per input:
 //! `{"min_signed_distance": d, "closest_link": "...", "links": {"<link>": d, ...}, "collides": bool,
 //! "min_self_distance": d, "self_collision_pair": ["<link_a>", "<link_b>"] | null}`
 //! (`collides` is the paper's rule: minimum signed distance below 0.01 m; `min_self_distance` is
 //! over the link pairs the allowed-collision matrix checks, null without such pairs;
 //! `self_collision_pair` is the nearest of them when it is closer than the checker's self margin,
-//! 1 mm). The model is the default: on the built-in iiwa, its fitted hulls. Blank lines and lines
-//! starting with `#` are skipped; a malformed line prints `{"error": "..."}`.
+//! 1 mm). The geometry is `--geometry`, by default the robot's own: the built-in iiwa's fitted
+//! hulls, or the shapes a URDF file gives. Blank lines and lines starting with `#` are skipped; a
+//! malformed line prints `{"error": "..."}`.
 
 use std::io::{BufRead, Write};
 
+use std::path::PathBuf;
+
 use anyhow::Context;
-use veer::collision::{ArmChecker, CheckerConfig, DEFAULT_MARGIN_M, Sphere};
+use clap::Parser;
+use veer::collision::{
+    ArmChecker, CheckerConfig, DEFAULT_MARGIN_M, ModelGeometry, ModelOptions, Sphere,
+};
 use veer::kinematics::Robot;
 use veer::kinematics::nalgebra::{Isometry3, Point3};
 
@@ -24,12 +31,35 @@ fn main() -> anyhow::Result<()> {
     support::quiet_on_broken_pipe(run())
 }
 
+#[derive(Parser)]
+#[command(
+    about = "Robot-vs-sphere signed distances, one JSON line per stdin line `q1 .. qN cx cy cz r`"
+)]
+struct Args {
+    /// A URDF file (default: the built-in KUKA iiwa).
+    urdf: Option<PathBuf>,
+    /// The collision geometry: fitted, primitives or hulls (default: the robot's own, fitted for
+    /// the built-in iiwa, the file's shapes for a URDF).
+    #[arg(long)]
+    geometry: Option<ModelGeometry>,
+}
+
 fn run() -> anyhow::Result<()> {
-    let robot = match std::env::args().nth(1) {
-        Some(path) => Robot::from_urdf_file(&path).with_context(|| format!("loading {path}"))?,
+    let args = Args::parse();
+    let robot = match &args.urdf {
+        Some(path) => {
+            Robot::from_urdf_file(path).with_context(|| format!("loading {}", path.display()))?
+        }
         None => Robot::kuka_iiwa(),
     };
-    let checker = ArmChecker::new(robot.clone(), CheckerConfig::default())?;
+    let config = CheckerConfig {
+        model: ModelOptions {
+            geometry: args.geometry,
+            ..ModelOptions::default()
+        },
+        ..CheckerConfig::default()
+    };
+    let checker = ArmChecker::new(robot.clone(), config)?;
     let dof = robot.dof();
     let mut poses = vec![Isometry3::identity(); robot.num_links()];
     let mut dists = vec![0.0; robot.num_links()];

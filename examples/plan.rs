@@ -3,11 +3,15 @@
 //!
 //! ```text
 //! cargo run --release --example plan -- --start 0,0,0,0,0,0,0 --goal 1,0.5,0,-1,0,0.5,0 \
-//!     --sphere 0.4,0.1,0.8,0.1 [--sphere ...] [--seed S] [--planner rrt|rrt-connect]
+//!     --sphere 0.4,0.1,0.8,0.1 [--sphere ...] [--seed S] [--planner rrt|rrt-connect] \
+//!     [--geometry fitted|primitives|hulls]
 //! ```
 //!
 //! Collision is the collision crate's rule (paper eq. 11: arm-to-sphere surface distance below
-//! 0.01 m), with self-collision between non-adjacent links. Edges are validated by the certified
+//! 0.01 m) on `--geometry` (default: the fitted hulls), with self-collision between the link
+//! pairs its allowed-collision matrix checks: on the fitted hulls (and the hulls alone) the
+//! derived matrix, 7 of the 21 non-adjacent pairs; on the primitives every non-adjacent pair.
+//! Edges are validated by the certified
 //! clearance validator; the path is shortcut (seeded) and resampled at 0.05 rad, start and goal
 //! included. An invalid start or goal is reported in the JSON with the colliding links.
 
@@ -18,7 +22,7 @@ use clap::Parser;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
-use veer::collision::{ArmChecker, CheckerConfig, Scratch, Sphere};
+use veer::collision::{ArmChecker, CheckerConfig, ModelGeometry, ModelOptions, Scratch, Sphere};
 use veer::kinematics::Robot;
 use veer::kinematics::nalgebra::{Isometry3, Point3};
 use veer::rrt::{
@@ -55,6 +59,10 @@ struct Args {
     /// Wall-time budget (s).
     #[arg(long, default_value_t = 5.0)]
     max_time_s: f64,
+    /// The collision geometry: fitted, primitives or hulls (default: fitted, the built-in
+    /// iiwa's own).
+    #[arg(long)]
+    geometry: Option<ModelGeometry>,
 }
 
 fn floats(s: &str, n: usize, what: &str) -> Result<Vec<f64>> {
@@ -150,7 +158,14 @@ fn run() -> Result<()> {
     }
     let robot = Robot::kuka_iiwa();
     let space = JointSpace::new(robot.lower_limits(), robot.upper_limits())?;
-    let checker = ArmChecker::new(robot, CheckerConfig::default())?;
+    let config = CheckerConfig {
+        model: ModelOptions {
+            geometry: args.geometry,
+            ..ModelOptions::default()
+        },
+        ..CheckerConfig::default()
+    };
+    let checker = ArmChecker::new(robot, config)?;
     // clearance rates: the collision crate's displacement bound per joint, the largest over links;
     // doubled because a self-collision distance changes with both links' motion
     let dof = checker.robot().dof();

@@ -123,7 +123,9 @@ fn run() -> Result<()> {
         100.0 * e.timeout_rate,
         e.mean_return
     )?;
-    writeln!(out, "report: {}", s.run_dir.join("report.md").display())?;
-    writeln!(out, "plots:  {}", s.run_dir.join("plots").display())?;
+    if veer::experiments::report::report_run(&s.run_dir).is_some() {
+        writeln!(out, "report: {}", s.run_dir.join("report.md").display())?;
+        writeln!(out, "plots:  {}", s.run_dir.join("plots").display())?;
+    }
     Ok(())
 }

@@ -26,7 +26,7 @@ fn checker_on(geometry: ModelGeometry, self_collision: bool) -> ArmChecker {
     let config = CheckerConfig {
         self_collision,
         model: ModelOptions {
-            geometry,
+            geometry: Some(geometry),
             ..ModelOptions::default()
         },
         ..CheckerConfig::default()

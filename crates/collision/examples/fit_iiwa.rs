@@ -8,65 +8,62 @@
 //! ```
 //!
 //! The output is deterministic (fixed seeds); the tests check the committed data against
-//! PyBullet's mesh distances (`tests/data/mesh_distance_fixture.json`).
+//! PyBullet's mesh distances (`tests/data/mesh_distance_fixture.json`). Another robot is fitted
+//! the same way: [`HullSet::fit`] on its meshes, [`DerivedAcm::derive`] on the result.
 
 use std::path::PathBuf;
-use std::sync::Arc;
 
 use veer_collision::veer_kinematics::Robot;
 use veer_collision::{
-    AllowedCollisionMatrix, DerivedAcm, FitOptions, HullSet, LinkHull, ModelGeometry, ModelOptions,
-    RobotCollisionModel, ShapeKind,
+    DerivedAcm, FitOptions, HullSet, ModelGeometry, ModelOptions, RobotCollisionModel,
 };
 
+const USAGE: &str = "usage: fit_iiwa PATH/pybullet_data/kuka_iiwa/model.urdf [OUT_DIR]
+
+Fits convex hulls and support planes to the meshes of PyBullet's kuka_iiwa (fetch them with
+crates/collision/data/fetch_meshes.sh DIR), derives the allowed-collision matrix on them, and
+writes kuka_iiwa_hulls.json and kuka_iiwa_acm.json to OUT_DIR (default: crates/collision/data).";
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let mut args = std::env::args().skip(1);
-    let urdf = PathBuf::from(args.next().ok_or(
-        "usage: fit_iiwa PATH/pybullet_data/kuka_iiwa/model.urdf [OUT_DIR] (see fetch_meshes.sh)",
-    )?);
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.is_empty() || args.iter().any(|a| a == "--help" || a == "-h") {
+        println!("{USAGE}");
+        return if args.is_empty() {
+            Err("missing the URDF".into())
+        } else {
+            Ok(())
+        };
+    }
+    let urdf = PathBuf::from(&args[0]);
     let out = args
-        .next()
+        .get(1)
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data"));
-    let primitives_only = ModelOptions {
-        geometry: ModelGeometry::Primitives,
-        ..ModelOptions::default()
-    };
+    let primitives_only = ModelOptions::with_geometry(ModelGeometry::Primitives);
     let meshes =
         RobotCollisionModel::from_robot_with(&Robot::from_urdf_file(&urdf)?, &primitives_only)?;
-    let builtin = RobotCollisionModel::from_robot_with(&Robot::kuka_iiwa(), &primitives_only)?;
-    let options = FitOptions::default();
-    let mut links = Vec::new();
+    let robot = Robot::kuka_iiwa();
+    let builtin = RobotCollisionModel::from_robot_with(&robot, &primitives_only)?;
+    let set = HullSet::fit(
+        &robot,
+        &meshes,
+        Some(&builtin),
+        "kuka_iiwa (veer built-in, pybullet_data/kuka_iiwa/model.urdf kinematics)",
+        "pybullet 3.2.7 pybullet_data/kuka_iiwa/meshes/link_{0..7}.stl: convex hulls of the STL vertices",
+        &FitOptions::default(),
+    )?;
+    if set.links().len() != meshes.num_links() {
+        return Err("every link of the URDF needs one mesh collision element".into());
+    }
     println!(
         "{:<16} {:>8} {:>6} {:>10} {:>10} {:>10} {:>10}",
         "link", "vertices", "planes", "median mm", "p99 mm", "max mm", "excess mm"
     );
-    for link in meshes.links() {
-        let [shape] = link.shapes() else {
-            return Err(format!("{}: expected one mesh collision element", link.name()).into());
-        };
-        let ShapeKind::ConvexHull {
-            link_from_shape, ..
-        } = shape.kind()
-        else {
-            return Err(format!("{}: the collision element is not a mesh", link.name()).into());
-        };
-        #[allow(clippy::expect_used)]
-        let poly = shape
-            .parry_shape()
-            .as_convex_polyhedron()
-            .expect("a hull is a polyhedron");
-        let vertices: Vec<_> = poly
-            .points()
-            .iter()
-            .map(|v| link_from_shape * veer_collision::convert::point_from_vec(*v))
-            .collect();
-        let prims = builtin.links()[builtin.link_index(link.name())?].shapes();
-        let hull = LinkHull::fit(link.name(), &vertices, prims, &options)?;
+    for hull in set.links() {
         let r = hull.report();
         println!(
             "{:<16} {:>8} {:>6} {:>10.2} {:>10.2} {:>10.2} {:>10.2}",
-            link.name(),
+            hull.name(),
             r.vertices,
             r.planes,
             1e3 * r.median_error_m,
@@ -74,14 +71,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             1e3 * r.max_error_m,
             1e3 * r.primitives_excess_m
         );
-        links.push(hull);
     }
-    let set = HullSet::new(
-        "kuka_iiwa (veer built-in, pybullet_data/kuka_iiwa/model.urdf kinematics)",
-        "pybullet 3.2.7 pybullet_data/kuka_iiwa/meshes/link_{0..7}.stl: convex hulls of the STL vertices",
-        options,
-        links,
-    );
     std::fs::create_dir_all(&out)?;
     let path = out.join("kuka_iiwa_hulls.json");
     let json = set.to_json();
@@ -91,23 +81,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // The allowed-collision matrix, derived on the hulls just written (read back, as the
     // library will read them).
     let set = HullSet::from_json(&json)?;
-    let robot = Robot::kuka_iiwa();
-    let links = builtin
-        .links()
-        .iter()
-        .map(|l| match set.get(l.name()) {
-            Some(h) => l.clone().with_hull(Arc::new(h.clone())),
-            None => l.clone(),
-        })
-        .collect();
-    let fitted = RobotCollisionModel::from_links(links);
-    let (samples, seed, clearance_m) = (100_000, 21, 0.05);
-    let (_, pairs) = AllowedCollisionMatrix::derive(&robot, &fitted, samples, seed, clearance_m)?;
+    let fitted = RobotCollisionModel::from_robot_with_hulls(
+        &robot,
+        &ModelOptions::with_geometry(ModelGeometry::Fitted),
+        &set,
+    )?;
+    let acm = DerivedAcm::derive(&robot, &fitted, 100_000, 21, 0.05)?;
     println!(
         "\n{:<34} {:>12} {:>8}",
         "pair (not adjacent)", "closest mm", "allowed"
     );
-    for p in &pairs {
+    for p in &acm.pairs {
         println!(
             "{:<34} {:>12.1} {:>8}",
             format!("{}|{}", p.link_a, p.link_b),
@@ -115,23 +99,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             p.allowed
         );
     }
-    let adjacent = robot
-        .joints()
-        .iter()
-        .map(|j| {
-            [
-                robot.links()[j.parent_link].name.clone(),
-                robot.links()[j.child_link].name.clone(),
-            ]
-        })
-        .collect();
-    let acm = DerivedAcm {
-        samples,
-        seed,
-        clearance_m,
-        adjacent,
-        pairs,
-    };
     let path = out.join("kuka_iiwa_acm.json");
     std::fs::write(&path, serde_json::to_string_pretty(&acm)?)?;
     println!("wrote {}", path.display());

@@ -1,5 +1,17 @@
 //! The crate's error type.
 
+use veer_kinematics::Num;
+
+/// The differences of [`CollisionError::HullsMismatch`], one per line.
+fn lines(v: &[String]) -> String {
+    v.iter().map(|d| format!("\n  - {d}")).collect()
+}
+
+/// `[x, y, z]` readably.
+fn point(p: &[f64; 3]) -> String {
+    format!("[{}, {}, {}]", Num(p[0]), Num(p[1]), Num(p[2]))
+}
+
 /// Everything that can go wrong in this crate.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -26,7 +38,9 @@ pub enum CollisionError {
     /// A sphere's centre is not finite or beyond [`crate::MAX_LENGTH_M`] in some coordinate, or its
     /// radius is negative, not finite or beyond [`crate::MAX_LENGTH_M`].
     #[error(
-        "sphere {index} is invalid (centre {center_m:?}, radius {radius_m}): the centre must be finite with each coordinate within {max} m, the radius finite, >= 0 and at most {max} m",
+        "sphere {index} is invalid (centre {}, radius {}): the centre must be finite with each coordinate within {max} m, the radius finite, >= 0 and at most {max} m",
+        point(center_m),
+        Num(*radius_m),
         max = crate::MAX_LENGTH_M
     )]
     InvalidSphere {
@@ -38,7 +52,7 @@ pub enum CollisionError {
         radius_m: f64,
     },
     /// A parameter is out of its valid range (negative margin, zero resolution, ...).
-    #[error("invalid parameter `{name}` = {value}: {reason}")]
+    #[error("invalid parameter `{name}` = {}: {reason}", Num(*value))]
     InvalidParameter {
         /// The parameter.
         name: &'static str,
@@ -46,6 +60,29 @@ pub enum CollisionError {
         value: f64,
         /// What is required.
         reason: &'static str,
+    },
+    /// An option that names one of several choices is not one of them, or does not fit the
+    /// others.
+    #[error("invalid {what}: {reason}")]
+    InvalidChoice {
+        /// The option.
+        what: &'static str,
+        /// Why.
+        reason: String,
+    },
+    /// Fitted hulls (or an allowed-collision matrix) were made for another robot than the one
+    /// they are used on.
+    #[error(
+        "the collision data for `{hulls}` does not match robot `{robot}`:{}\nuse geometry \"primitives\" (the URDF's own shapes), or fit hulls for this robot (LinkHull::fit)",
+        lines(differences)
+    )]
+    HullsMismatch {
+        /// What the data was made for.
+        hulls: String,
+        /// The robot's URDF name.
+        robot: String,
+        /// What differs, one entry each.
+        differences: Vec<String>,
     },
     /// A link name is not in the model.
     #[error("unknown link `{0}`")]

@@ -8,11 +8,11 @@
 //! planes are chosen by [`LinkHull::fit`] (greedy cutting planes against exact distances), and
 //! the result is committed data ([`HullSet::kuka_iiwa`]).
 
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
-use veer_kinematics::Lanes;
+use veer_kinematics::{KinematicSignature, Lanes, Robot};
 
 use crate::shape::CollisionShape;
 use crate::{CollisionError, Result};
@@ -417,6 +417,61 @@ fn primitives_bound(primitives: &[CollisionShape], p: &Point3<f64>) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// A capsule enclosing `vertices` (so their convex hull): along their principal axis, its
+/// radius their largest distance from that axis, its ends as close together as that radius
+/// allows; the broad phase of a fitted link whose URDF gives no primitives (meshes only).
+pub fn enclosing_capsule(vertices: &[Point3<f64>]) -> CollisionShape {
+    let n = vertices.len().max(1) as f64;
+    let c = vertices.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n;
+    let cov = vertices.iter().fold(nalgebra::Matrix3::zeros(), |a, p| {
+        let d = p.coords - c;
+        a + d * d.transpose()
+    });
+    let eig = nalgebra::SymmetricEigen::new(cov);
+    let k = eig.eigenvalues.imax();
+    let axis = eig.eigenvectors.column(k).into_owned();
+    let axis = axis.try_normalize(1e-12).unwrap_or_else(Vector3::z);
+    // (position along the axis, distance from it) of each vertex
+    let tr: Vec<(f64, f64)> = vertices
+        .iter()
+        .map(|p| {
+            let d = p.coords - c;
+            let t = d.dot(&axis);
+            (t, (d - axis * t).norm())
+        })
+        .collect();
+    let r = tr.iter().map(|v| v.1).fold(0.0, f64::max);
+    let reach = |rho: f64| (r * r - rho * rho).max(0.0).sqrt();
+    let a = tr
+        .iter()
+        .map(|&(t, rho)| t + reach(rho))
+        .fold(f64::INFINITY, f64::min);
+    let b = tr
+        .iter()
+        .map(|&(t, rho)| t - reach(rho))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let (a, b) = if a <= b {
+        (a, b)
+    } else {
+        (0.5 * (a + b), 0.5 * (a + b))
+    };
+    // when the ends had to meet, the radius must cover the farthest vertex from that point
+    let r = if a == b {
+        vertices
+            .iter()
+            .map(|p| (p.coords - (c + axis * a)).norm())
+            .fold(r, f64::max)
+    } else {
+        r
+    };
+    // 1 nm more, so that rounding keeps every vertex inside
+    CollisionShape::capsule(
+        Point3::from(c + axis * a),
+        Point3::from(c + axis * b),
+        r + 1e-9,
+    )
+}
+
 /// Rounds to 1e-9 (what the data file keeps): offsets up, so that the planes still support the hull.
 fn round_plane(n: &Vector3<f64>, vertices: &[Point3<f64>]) -> (Vector3<f64>, f64) {
     let r = |x: f64| (x * 1e9).round() / 1e9;
@@ -516,17 +571,32 @@ impl LinkHull {
         let prims = if excess <= 1e-9 { primitives } else { &[] };
         let map = SupportMap::new(&verts);
         let points = test_points(&shape, &verts, options, options.seed);
-        // The bound as the queries compute it: primitives and map, then raised by each plane.
-        let mut bound: Vec<f64> = points
+        // The bound as the queries compute it: the primitives raised by each plane (`planes`),
+        // then by the map where that is at least `MAP_FROM_M`.
+        let maps: Vec<f64> = points
             .iter()
-            .map(|(p, _)| {
-                let known = primitives_bound(prims, p);
-                if known >= MAP_FROM_M {
-                    known.max(map.lower_bound(p).0 - INFLATION_M)
-                } else {
-                    known
-                }
-            })
+            .map(|(p, _)| map.lower_bound(p).0 - INFLATION_M)
+            .collect();
+        let mut planes: Vec<f64> = points
+            .iter()
+            .map(|(p, _)| primitives_bound(prims, p))
+            .collect();
+        let known: Vec<f64> = points
+            .iter()
+            .map(|(p, _)| primitives_bound(prims, p))
+            .collect();
+        let with_map = |i: usize, planes: f64, map: f64| {
+            if known[i] >= MAP_FROM_M {
+                planes.max(map)
+            } else {
+                planes
+            }
+        };
+        let mut bound: Vec<f64> = planes
+            .iter()
+            .zip(&maps)
+            .enumerate()
+            .map(|(i, (b, m))| with_map(i, *b, *m))
             .collect();
         let mut chosen: Vec<(Vector3<f64>, f64)> = Vec::new();
         while chosen.len() < options.max_planes {
@@ -547,8 +617,9 @@ impl LinkHull {
                 break;
             };
             chosen.push(best);
-            for ((q, _), b) in points.iter().zip(bound.iter_mut()) {
-                *b = b.max(best.0.dot(&q.coords) - best.1 - INFLATION_M);
+            for (i, (q, _)) in points.iter().enumerate() {
+                planes[i] = planes[i].max(best.0.dot(&q.coords) - best.1 - INFLATION_M);
+                bound[i] = with_map(i, planes[i], maps[i]);
             }
         }
         // Validation on fresh points, with the bound the queries use.
@@ -599,7 +670,8 @@ impl LinkHull {
 
     /// A lower bound of the hull's signed distance at `p` (link frame, m), given another lower
     /// bound `known` (the link's primitives'; `-inf` if none): the largest of it, the support
-    /// planes' bound and, for points at least 5 cm away by `known`, the support map's.
+    /// planes' bound and, for points at least 5 cm away by the larger of those two, the
+    /// support map's.
     #[inline]
     pub fn lower_bound(&self, p: &Point3<f64>, known: f64) -> f64 {
         self.map_bound(p, known, self.planes_bound(p, known))
@@ -612,7 +684,7 @@ impl LinkHull {
     }
 
     /// The second stage of [`Self::lower_bound`]: `bound` (the first stage's) raised by the
-    /// support map where `known` says the point is far enough.
+    /// support map where it says the point is far enough.
     #[inline]
     pub(crate) fn map_bound(&self, p: &Point3<f64>, known: f64, bound: f64) -> f64 {
         if known >= MAP_FROM_M {
@@ -680,32 +752,82 @@ struct HullSetData {
     robot: String,
     source: String,
     options: FitOptions,
+    kinematics: KinematicSignature,
     links: Vec<LinkHullData>,
 }
 
-/// Fitted hulls of a robot's links, by link name (see [`LinkHull`]).
+/// Fitted hulls of a robot's links, by link name (see [`LinkHull`]), with the kinematics of the
+/// robot they were fitted for: a model uses them only on a robot with the same links, joints
+/// and limits ([`crate::RobotCollisionModel::from_robot_with_hulls`]).
 #[derive(Debug, Clone)]
 pub struct HullSet {
     robot: String,
     source: String,
     options: FitOptions,
-    links: Vec<LinkHull>,
+    kinematics: KinematicSignature,
+    links: Vec<Arc<LinkHull>>,
 }
 
 impl HullSet {
-    /// A set from fitted links.
+    /// A set from links fitted to `robot`'s meshes; `description` names the robot and `source`
+    /// the meshes.
     pub fn new(
-        robot: impl Into<String>,
+        robot: &Robot,
+        description: impl Into<String>,
         source: impl Into<String>,
         options: FitOptions,
         links: Vec<LinkHull>,
     ) -> Self {
         Self {
-            robot: robot.into(),
+            robot: description.into(),
             source: source.into(),
             options,
-            links,
+            kinematics: robot.signature(),
+            links: links.into_iter().map(Arc::new).collect(),
         }
+    }
+
+    /// Fits a hull to every link of `meshes` (a model of `robot` built from a URDF whose links'
+    /// collision elements are meshes, as [`ModelGeometry::Primitives`] reads them: one convex
+    /// hull each) with [`LinkHull::fit`], against the same link's shapes in `primitives` (the
+    /// URDF the hulls will refine, [`ModelGeometry::Fitted`]; `None` for a robot described by
+    /// meshes only, whose fitted links get [`enclosing_capsule`]s). Links without one mesh
+    /// element are left out. `description` names the
+    /// robot and `source` the meshes; the set records `robot`'s kinematics.
+    ///
+    /// [`ModelGeometry::Primitives`]: crate::ModelGeometry::Primitives
+    /// [`ModelGeometry::Fitted`]: crate::ModelGeometry::Fitted
+    pub fn fit(
+        robot: &Robot,
+        meshes: &crate::RobotCollisionModel,
+        primitives: Option<&crate::RobotCollisionModel>,
+        description: impl Into<String>,
+        source: impl Into<String>,
+        options: &FitOptions,
+    ) -> Result<Self> {
+        let mut links = Vec::new();
+        for link in meshes.links() {
+            let [shape] = link.shapes() else {
+                continue;
+            };
+            let crate::ShapeKind::ConvexHull {
+                link_from_shape, ..
+            } = shape.kind()
+            else {
+                continue;
+            };
+            let vertices: Vec<Point3<f64>> = hull_vertices(shape)
+                .iter()
+                .map(|v| link_from_shape * v)
+                .collect();
+            let capsule = [enclosing_capsule(&vertices)];
+            let prims = match primitives {
+                Some(p) => p.links()[p.link_index(link.name())?].shapes(),
+                None => &capsule,
+            };
+            links.push(LinkHull::fit(link.name(), &vertices, prims, options)?);
+        }
+        Ok(Self::new(robot, description, source, *options, links))
     }
 
     /// The built-in KUKA iiwa's hulls, fitted to PyBullet's `kuka_iiwa` collision meshes by the
@@ -737,13 +859,14 @@ impl HullSet {
                     .iter()
                     .map(|p| (Vector3::new(p[0], p[1], p[2]), p[3]))
                     .collect();
-                LinkHull::new(l.name, &v, &planes, l.report)
+                LinkHull::new(l.name, &v, &planes, l.report).map(Arc::new)
             })
             .collect::<Result<Vec<_>>>()?;
         Ok(Self {
             robot: data.robot,
             source: data.source,
             options: data.options,
+            kinematics: data.kinematics,
             links,
         })
     }
@@ -776,6 +899,7 @@ impl HullSet {
             robot: self.robot.clone(),
             source: self.source.clone(),
             options: self.options,
+            kinematics: self.kinematics.clone(),
             links,
         };
         #[allow(clippy::expect_used)]
@@ -797,13 +921,18 @@ impl HullSet {
         &self.options
     }
 
+    /// The kinematics of the robot the hulls were fitted for.
+    pub fn kinematics(&self) -> &KinematicSignature {
+        &self.kinematics
+    }
+
     /// All links.
-    pub fn links(&self) -> &[LinkHull] {
+    pub fn links(&self) -> &[Arc<LinkHull>] {
         &self.links
     }
 
     /// The hull of the link called `name`.
-    pub fn get(&self, name: &str) -> Option<&LinkHull> {
+    pub fn get(&self, name: &str) -> Option<&Arc<LinkHull>> {
         self.links.iter().find(|l| l.name == name)
     }
 }

@@ -14,7 +14,7 @@ pub use checker::{
     ArmChecker, CheckerConfig, DEFAULT_MARGIN_M, MotionCheck, MotionStatus, Scratch,
 };
 pub use error::{CollisionError, Result};
-pub use hull::{FitOptions, FitReport, HullSet, LinkHull, SupportPlanes};
+pub use hull::{FitOptions, FitReport, HullSet, LinkHull, SupportPlanes, enclosing_capsule};
 pub use model::{
     CollisionLink, DECIDE_EPS_M, LinkDistance, MeshHandling, ModelGeometry, ModelOptions,
     RobotCollisionModel, SphereSet,

@@ -2,7 +2,7 @@
 
 use nalgebra::{Isometry3, Point3};
 use parry3d_f64::query;
-use veer_kinematics::Robot;
+use veer_kinematics::{KinematicSignature, Robot};
 
 use crate::model::check_poses;
 use crate::shape::{CollisionShape, ShapeKind};
@@ -24,11 +24,22 @@ impl AllowedCollisionMatrix {
         }
     }
 
-    /// Pairs joined by a joint (parent and child link) allowed, as their primitives usually overlap.
+    /// Pairs joined by a joint (parent and child link) allowed, as their shapes usually overlap;
+    /// so is a link with its nearest ancestor that has collision shapes, across links without
+    /// any (a flange frame between a wrist and a hand), as MoveIt's setup assistant does.
     pub fn adjacent(robot: &Robot) -> Self {
         let mut m = Self::none(robot.num_links());
+        let links = robot.links();
         for j in robot.joints() {
             m.set(j.parent_link, j.child_link, true);
+            let mut parent = j.parent_link;
+            while links[parent].collisions.is_empty() {
+                let Some(up) = links[parent].parent_joint else {
+                    break;
+                };
+                parent = robot.joints()[up].parent_link;
+                m.set(parent, j.child_link, true);
+            }
         }
         m
     }
@@ -97,16 +108,23 @@ impl AllowedCollisionMatrix {
         Ok((m, reach))
     }
 
-    /// The built-in iiwa's derived matrix (`data/kuka_iiwa_acm.json`, written by the `fit_iiwa`
-    /// example with [`Self::derive`] on the fitted hulls): adjacent pairs, and the pairs that
-    /// never came within reach.
-    pub fn kuka_iiwa(model: &RobotCollisionModel) -> Result<Self> {
-        let data: DerivedAcm = serde_json::from_str(include_str!("../data/kuka_iiwa_acm.json"))
-            .map_err(|e| CollisionError::Unsupported {
-                link: String::new(),
-                what: format!("allowed-collision data: {e}"),
-                hint: "regenerate it with the fit_iiwa example",
-            })?;
+    /// The matrix of a derivation ([`DerivedAcm::derive`]), for the robot it was derived for:
+    /// `robot` must have the same links, joints and limits ([`DerivedAcm::kinematics`]; wider
+    /// limits reach configurations the samples never saw), else
+    /// [`CollisionError::HullsMismatch`] lists what differs.
+    pub fn from_derived(
+        data: &DerivedAcm,
+        robot: &Robot,
+        model: &RobotCollisionModel,
+    ) -> Result<Self> {
+        let differences = data.kinematics.differences(&robot.signature(), 8);
+        if !differences.is_empty() {
+            return Err(CollisionError::HullsMismatch {
+                hulls: "the allowed-collision matrix".into(),
+                robot: robot.name().to_string(),
+                differences,
+            });
+        }
         let mut m = Self::none(model.num_links());
         for r in data.pairs.iter().filter(|r| r.allowed) {
             m.allow(model, &r.link_a, &r.link_b)?;
@@ -115,6 +133,13 @@ impl AllowedCollisionMatrix {
             m.allow(model, &a[0], &a[1])?;
         }
         Ok(m)
+    }
+
+    /// The built-in iiwa's derived matrix (`data/kuka_iiwa_acm.json`, written by the `fit_iiwa`
+    /// example with [`DerivedAcm::derive`] on the fitted hulls): adjacent pairs, and the pairs
+    /// that never came within reach. `robot` must match the built-in iiwa's kinematics.
+    pub fn kuka_iiwa(robot: &Robot, model: &RobotCollisionModel) -> Result<Self> {
+        Self::from_derived(DerivedAcm::kuka_iiwa(), robot, model)
     }
 
     fn set(&mut self, a: usize, b: usize, v: bool) {
@@ -170,6 +195,7 @@ pub struct PairReach {
 
 /// The data file of a derived matrix.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DerivedAcm {
     /// Configurations sampled.
     pub samples: usize,
@@ -177,10 +203,52 @@ pub struct DerivedAcm {
     pub seed: u64,
     /// Pairs never closer than this are allowed, m.
     pub clearance_m: f64,
+    /// The kinematics (and so the joint limits sampled within) of the robot it was derived for.
+    pub kinematics: KinematicSignature,
     /// Joint-adjacent pairs (allowed).
     pub adjacent: Vec<[String; 2]>,
-    /// Every other pair, with its smallest sampled distance.
+    /// Every other pair, with its smallest sampled signed distance.
     pub pairs: Vec<PairReach>,
+}
+
+impl DerivedAcm {
+    /// Derives the matrix of `robot` on `model` ([`AllowedCollisionMatrix::derive`]) as data to
+    /// keep ([`AllowedCollisionMatrix::from_derived`] reads it back).
+    pub fn derive(
+        robot: &Robot,
+        model: &RobotCollisionModel,
+        samples: usize,
+        seed: u64,
+        clearance_m: f64,
+    ) -> Result<Self> {
+        let (_, pairs) = AllowedCollisionMatrix::derive(robot, model, samples, seed, clearance_m)?;
+        let near = AllowedCollisionMatrix::adjacent(robot);
+        let n = robot.num_links();
+        let name = |i: usize| robot.links()[i].name.clone();
+        let adjacent = (0..n)
+            .flat_map(|a| (a + 1..n).map(move |b| (a, b)))
+            .filter(|&(a, b)| near.is_allowed(a, b))
+            .map(|(a, b)| [name(a), name(b)])
+            .collect();
+        Ok(DerivedAcm {
+            samples,
+            seed,
+            clearance_m,
+            kinematics: robot.signature(),
+            adjacent,
+            pairs,
+        })
+    }
+
+    /// The built-in iiwa's derivation (`data/kuka_iiwa_acm.json`).
+    pub fn kuka_iiwa() -> &'static DerivedAcm {
+        static DATA: std::sync::OnceLock<DerivedAcm> = std::sync::OnceLock::new();
+        #[allow(clippy::expect_used)]
+        DATA.get_or_init(|| {
+            serde_json::from_str(include_str!("../data/kuka_iiwa_acm.json"))
+                .expect("the built-in allowed-collision data is valid")
+        })
+    }
 }
 
 /// The result of a self-collision query: a pair of links and their signed distance.

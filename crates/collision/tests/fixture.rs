@@ -36,7 +36,7 @@ const URDF: &str = concat!(
 /// tests/mesh_fixture.rs).
 fn primitives() -> ModelOptions {
     ModelOptions {
-        geometry: ModelGeometry::Primitives,
+        geometry: Some(ModelGeometry::Primitives),
         ..ModelOptions::default()
     }
 }

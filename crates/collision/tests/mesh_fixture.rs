@@ -45,7 +45,7 @@ fn fixture() -> Fixture {
 
 fn model(geometry: ModelGeometry) -> RobotCollisionModel {
     let options = ModelOptions {
-        geometry,
+        geometry: Some(geometry),
         ..ModelOptions::default()
     };
     RobotCollisionModel::from_robot_with(&Robot::kuka_iiwa(), &options).unwrap()
@@ -53,6 +53,11 @@ fn model(geometry: ModelGeometry) -> RobotCollisionModel {
 
 /// Ours minus PyBullet's, for every link and sphere of the fixture (m).
 fn sphere_errors(model: &RobotCollisionModel, f: &Fixture) -> Vec<f64> {
+    sphere_cases(model, f).into_iter().map(|c| c.2).collect()
+}
+
+/// `(link, PyBullet's distance, ours minus it)` for every link and sphere of the fixture (m).
+fn sphere_cases(model: &RobotCollisionModel, f: &Fixture) -> Vec<(String, f64, f64)> {
     let robot = Robot::kuka_iiwa();
     let mut poses = vec![Isometry3::identity(); robot.num_links()];
     let mut out = vec![0.0; robot.num_links()];
@@ -63,7 +68,11 @@ fn sphere_errors(model: &RobotCollisionModel, f: &Fixture) -> Vec<f64> {
             let sphere = Sphere::new(Point3::from(s.center), s.radius);
             model.link_distances(&poses, &sphere, &mut out).unwrap();
             for (name, want) in &s.links {
-                errors.push(out[model.link_index(name).unwrap()] - want);
+                errors.push((
+                    name.clone(),
+                    *want,
+                    out[model.link_index(name).unwrap()] - want,
+                ));
             }
             // the minimum query agrees with the per-link one
             let min = model.min_signed_distance(&poses, &[sphere]).unwrap();
@@ -139,7 +148,7 @@ fn self_collision_errors(geometry: ModelGeometry) -> (usize, usize, usize) {
     let f = fixture();
     let config = CheckerConfig {
         model: ModelOptions {
-            geometry,
+            geometry: Some(geometry),
             ..ModelOptions::default()
         },
         ..CheckerConfig::default()

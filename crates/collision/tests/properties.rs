@@ -72,7 +72,7 @@ proptest! {
     #[test]
     fn iiwa_fast_path_equals_parry(q in proptest::collection::vec(-2.0f64..2.0, 7), c in arr3(-0.9, 0.9), rs in 0.05f64..0.2) {
         let robot = Robot::kuka_iiwa();
-        let primitives = ModelOptions { geometry: ModelGeometry::Primitives, ..ModelOptions::default() };
+        let primitives = ModelOptions::with_geometry(ModelGeometry::Primitives);
         let model = RobotCollisionModel::from_robot_with(&robot, &primitives).unwrap();
         let poses = robot.fk_vec(&q).unwrap();
         let s = Sphere::new(Point3::new(c[0], c[1], c[2] + 0.6), rs);
@@ -90,7 +90,7 @@ proptest! {
     fn iiwa_fitted_bound_is_below_the_exact_hull_distance(q in proptest::collection::vec(-2.0f64..2.0, 7), c in arr3(-0.9, 0.9), rs in 0.05f64..0.2) {
         let robot = Robot::kuka_iiwa();
         let model = RobotCollisionModel::from_robot(&robot).unwrap();
-        prop_assert!(model.is_fitted_iiwa());
+        prop_assert!(model.uses_builtin_hulls());
         let poses = robot.fk_vec(&q).unwrap();
         let s = Sphere::new(Point3::new(c[0], c[1], c[2] + 0.6), rs);
         for l in 0..model.num_links() {
@@ -117,7 +117,7 @@ proptest! {
             .map(|c| Sphere::new(Point3::new(c[0], c[1], c[2] + 0.6), rs))
             .collect();
         for geometry in [ModelGeometry::Fitted, ModelGeometry::Primitives] {
-            let options = ModelOptions { geometry, ..ModelOptions::default() };
+            let options = ModelOptions::with_geometry(geometry);
             let model = RobotCollisionModel::from_robot_with(&robot, &options).unwrap();
             let mut per_link = vec![0.0; model.num_links()];
             let mut per_sphere = vec![0.0; spheres.len()];

@@ -6,8 +6,8 @@ use std::sync::Mutex;
 
 use veer_rl::Environment;
 
-use crate::team::Team;
 use crate::{ArmEnv, ArmEnvConfig, EnvError, Result};
+use veer_rl::Team;
 
 /// When a copy whose episode ended starts its next one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

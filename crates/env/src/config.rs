@@ -3,7 +3,8 @@
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use veer_kinematics::IkConfig;
+use veer_collision::ModelGeometry;
+use veer_kinematics::{IkConfig, Num};
 use veer_rrt::PlannerConfig;
 
 use crate::error::{EnvError, Result};
@@ -283,6 +284,28 @@ pub struct GuidanceConfig {
     pub tracking_gain_per_s: f64,
 }
 
+impl GuidanceConfig {
+    /// The reference the mode plans: space-time for `space_time`, `residual_reference` for
+    /// `residual`, joint-space RRT otherwise.
+    pub fn reference_kind(&self) -> ReferenceKind {
+        match self.mode {
+            GuidanceMode::SpaceTime => ReferenceKind::SpaceTime,
+            GuidanceMode::Residual => self.residual_reference,
+            _ => ReferenceKind::Rrt,
+        }
+    }
+
+    /// What a joint-space plan at reset avoids: the obstacles where they are in `replan` mode
+    /// (the plan is mended as they move), `plan_obstacles` otherwise.
+    pub fn joint_plan_obstacles(&self) -> PlanObstacles {
+        if self.mode == GuidanceMode::Replan {
+            PlanObstacles::Snapshot
+        } else {
+            self.plan_obstacles
+        }
+    }
+}
+
 impl Default for GuidanceConfig {
     fn default() -> Self {
         GuidanceConfig {
@@ -320,6 +343,13 @@ impl Default for GuidanceConfig {
 pub struct ArmEnvConfig {
     /// The robot. Default the built-in iiwa.
     pub robot: RobotSource,
+    /// The collision geometry that decides distances and collisions: `fitted` (the URDF's
+    /// shapes refined by the built-in iiwa's hulls, fitted to its meshes), `primitives` (the
+    /// URDF's own shapes) or `hulls` (the hulls alone, exact and slower). Unset, the robot's
+    /// own: fitted for the built-in iiwa, primitives for a URDF file
+    /// ([`Self::resolved_geometry`]; runs and the Python env record the resolved value). Fitted
+    /// hulls need a robot with the built-in iiwa's links, joints and limits. Default unset.
+    pub geometry: Option<ModelGeometry>,
     /// The end-effector link; default the robot's last link (`lbr_iiwa_link_7` for the iiwa).
     pub ee_link: Option<String>,
     /// Start configuration, rad, movable-joint order: one finite value per joint, within the
@@ -367,6 +397,7 @@ impl ArmEnvConfig {
     pub fn paper() -> Self {
         ArmEnvConfig {
             robot: RobotSource::KukaIiwa,
+            geometry: None,
             ee_link: None,
             start_q_rad: vec![0.0; 7],
             target_m: [0.5, 0.0, 0.4],
@@ -396,6 +427,20 @@ impl ArmEnvConfig {
             observation: ObservationMode::Paper,
             guidance: GuidanceConfig::default(),
         }
+    }
+
+    /// The geometry the environment uses: `geometry`, or the robot's default when unset
+    /// (fitted for the built-in iiwa, the URDF's own primitives for a file).
+    pub fn resolved_geometry(&self) -> ModelGeometry {
+        self.geometry.unwrap_or(match self.robot {
+            RobotSource::KukaIiwa => ModelGeometry::Fitted,
+            RobotSource::Urdf { .. } => ModelGeometry::Primitives,
+        })
+    }
+
+    /// Sets `geometry` to [`Self::resolved_geometry`], so that the configuration names it.
+    pub fn resolve_geometry(&mut self) {
+        self.geometry = Some(self.resolved_geometry());
     }
 
     /// The same scenario with another guidance mode.
@@ -447,7 +492,7 @@ impl ArmEnvConfig {
             if !v.is_finite() {
                 return Err(invalid(
                     "start_q_rad",
-                    format!("entry {i} must be finite, got {v}"),
+                    format!("entry {i} must be finite, got {}", Num(*v)),
                 ));
             }
         }
@@ -762,7 +807,7 @@ impl std::fmt::Display for Range {
             if self.lo_open { '(' } else { '[' },
             if self.hi_open { ')' } else { ']' },
         );
-        write!(f, "{l}{}, {}{h}", self.lo, self.hi)
+        write!(f, "{l}{}, {}{h}", Num(self.lo), Num(self.hi))
     }
 }
 
@@ -773,7 +818,7 @@ fn check(field: &'static str, v: f64, range: Range) -> Result<()> {
     } else {
         Err(invalid(
             field,
-            format!("must be finite and in {range}, got {v}"),
+            format!("must be finite and in {range}, got {}", Num(v)),
         ))
     }
 }
@@ -795,6 +840,11 @@ fn position(field: &'static str, index: Option<usize>, p: &[f64; 3], bound: f64)
     let prefix = index.map_or(String::new(), |i| format!("obstacles[{i}]: "));
     Err(invalid(
         field,
-        format!("{prefix}every coordinate must be finite and in [-{bound}, {bound}] m, got {p:?}"),
+        format!(
+            "{prefix}every coordinate must be finite and in [-{bound}, {bound}] m, got [{}, {}, {}]",
+            Num(p[0]),
+            Num(p[1]),
+            Num(p[2])
+        ),
     ))
 }

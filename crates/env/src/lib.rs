@@ -25,7 +25,6 @@ mod error;
 mod guidance;
 mod policy;
 mod reward;
-mod team;
 mod vec_env;
 
 pub use arm_env::{ArmEnv, EpisodeSummary, Outcome, StepInfo};
@@ -43,5 +42,6 @@ pub use reward::{
     smoothness_reward,
 };
 pub use vec_env::{VecEnv, VecEnvError};
+pub use veer_collision::ModelGeometry;
 /// The environment trait and its spaces, re-exported so that users of the env need no other crate.
 pub use veer_rl::{BoxSpace, Environment, InfoMap, Step};

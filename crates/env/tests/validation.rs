@@ -562,3 +562,17 @@ fn vec_env_seeds_wrap_around() {
     v.step(&[vec![0.0; 7], vec![0.0; 7]]).unwrap();
     assert!(v.truncated().iter().all(|t| *t));
 }
+
+#[test]
+fn huge_numbers_are_printed_short() {
+    for (name, set) in float_fields() {
+        let mut c = ArmEnvConfig::paper();
+        set(&mut c, 1e300);
+        let Err(e) = c.validate() else {
+            continue;
+        };
+        let msg = e.to_string();
+        assert!(msg.contains("1e300"), "{name}: {msg}");
+        assert!(msg.len() < 300, "{name}: {} characters: {msg}", msg.len());
+    }
+}

@@ -132,7 +132,6 @@ pub fn compare(opts: &CompareOptions) -> Result<(Vec<RunSummary>, ReportFiles)> 
         resume: opts.resume,
         progress: Some(multi),
         show_progress: opts.show_progress,
-        plots: true,
     };
     let next = AtomicUsize::new(0);
     let results: Mutex<Vec<(usize, Result<RunSummary>)>> = Mutex::new(Vec::new());
@@ -143,6 +142,9 @@ pub fn compare(opts: &CompareOptions) -> Result<(Vec<RunSummary>, ReportFiles)> 
                     let i = next.fetch_add(1, Ordering::SeqCst);
                     let Some(c) = jobs.get(i) else { break };
                     let r = train(c.clone(), &train_opts);
+                    if let Ok(s) = &r {
+                        crate::report::report_run(&s.run_dir);
+                    }
                     results
                         .lock()
                         .unwrap_or_else(|e| e.into_inner())

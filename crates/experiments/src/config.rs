@@ -264,10 +264,12 @@ impl RunConfig {
         }
     }
 
-    /// Copies the run's seed into the algorithm's config and checks every value.
+    /// Copies the run's seed into the algorithm's config, names the collision geometry
+    /// ([`veer_env::ArmEnvConfig::resolve_geometry`]) and checks every value.
     pub fn resolved(mut self) -> Result<Self> {
         self.sac.seed = self.seed;
         self.ddpg.seed = self.seed;
+        self.env.resolve_geometry();
         if self.total_steps == 0 {
             return Err(Error::Config("total_steps must be at least 1".into()));
         }

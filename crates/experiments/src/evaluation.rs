@@ -77,48 +77,70 @@ pub struct Evaluation {
     pub traces: Vec<EpisodeTrace>,
 }
 
-fn arr(v: &veer_env::StepInfo) -> [f64; 3] {
-    v.ee_m
+/// The deterministic episode loop of evaluations and replays: resets `env` with `seed`, then
+/// steps `policy`'s deterministic action (its generator seeded with `seed`) until the episode
+/// ends, calling `on_step(env, None)` after the reset and `on_step(env, Some(action))` after
+/// each step. Returns the episode's return.
+pub fn run_episode(
+    policy: &dyn Policy,
+    env: &mut ArmEnv,
+    seed: u64,
+    mut on_step: impl FnMut(&ArmEnv, Option<&[f32]>) -> Result<()>,
+) -> Result<f64> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut obs = env.reset_episode(Some(seed))?.to_vec();
+    on_step(env, None)?;
+    let mut episode_return = 0.0;
+    loop {
+        let a = policy.act(&obs, true, &mut rng)?;
+        let (reward, terminated, truncated) = env.step_in_place(&a)?;
+        episode_return += reward;
+        on_step(env, Some(&a))?;
+        if terminated || truncated {
+            return Ok(episode_return);
+        }
+        obs.copy_from_slice(env.observation());
+    }
 }
 
-/// Runs one deterministic episode reset with `seed`; counts actions into `histogram`.
+/// Runs one deterministic episode reset with `seed` ([`run_episode`]); counts actions into
+/// `histogram`.
 pub fn rollout(
     policy: &dyn Policy,
     env: &mut ArmEnv,
     seed: u64,
     histogram: &mut [Vec<u64>],
 ) -> Result<EpisodeTrace> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut obs = env.reset_episode(Some(seed))?.to_vec();
-    let ee0 = env.ee_m();
     let mut trace = EpisodeTrace {
         seed,
         outcome: Outcome::Running,
         episode_return: 0.0,
-        ee_m: vec![[ee0.x, ee0.y, ee0.z]],
-        reference_m: env
-            .reference()
-            .map(|r| r.ee_path_m().iter().map(|v| [v.x, v.y, v.z]).collect())
-            .unwrap_or_default(),
-        obstacles_m: env
-            .obstacle_positions_at(env.time_s())
-            .iter()
-            .map(|c| vec![[c.x, c.y, c.z]])
-            .collect(),
-        target_m: {
-            let t = env.target_m();
-            [t.x, t.y, t.z]
-        },
+        ee_m: Vec::new(),
+        reference_m: Vec::new(),
+        obstacles_m: Vec::new(),
+        target_m: [0.0; 3],
     };
-    loop {
-        let a = policy.act(&obs, true, &mut rng)?;
-        for (h, &v) in histogram.iter_mut().zip(&a) {
+    trace.episode_return = run_episode(policy, env, seed, |env, a| {
+        let Some(a) = a else {
+            let (ee, t) = (env.ee_m(), env.target_m());
+            trace.ee_m.push([ee.x, ee.y, ee.z]);
+            trace.target_m = [t.x, t.y, t.z];
+            trace.reference_m = env
+                .reference()
+                .map(|r| r.ee_path_m().iter().map(|v| [v.x, v.y, v.z]).collect())
+                .unwrap_or_default();
+            trace.obstacles_m = env
+                .obstacle_positions_at(env.time_s())
+                .into_iter()
+                .map(|c| vec![[c.x, c.y, c.z]])
+                .collect();
+            return Ok(());
+        };
+        for (h, &v) in histogram.iter_mut().zip(a) {
             let bin = (((v.clamp(-1.0, 1.0) + 1.0) / 2.0) * ACTION_BINS as f32) as usize;
             h[bin.min(ACTION_BINS - 1)] += 1;
         }
-        let (reward, terminated, truncated) = env.step_in_place(&a)?;
-        trace.episode_return += reward;
-        trace.ee_m.push(arr(env.info()));
+        trace.ee_m.push(env.info().ee_m);
         for (o, c) in trace
             .obstacles_m
             .iter_mut()
@@ -126,11 +148,8 @@ pub fn rollout(
         {
             o.push([c.x, c.y, c.z]);
         }
-        if terminated || truncated {
-            break;
-        }
-        obs.copy_from_slice(env.observation());
-    }
+        Ok(())
+    })?;
     trace.outcome = env.outcome();
     Ok(trace)
 }

@@ -27,6 +27,7 @@ pub mod logs;
 pub mod plots;
 pub mod replay;
 pub mod report;
+pub mod run_dir;
 pub mod tensorboard;
 pub mod train;
 

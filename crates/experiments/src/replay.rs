@@ -14,9 +14,10 @@
 //!   shows, three bounding radii away; its focal length is fitted so that the arm over the
 //!   whole episode, the spheres, the target and the ground grid fill the panel. The camera does
 //!   not move during a replay, and the panels of a side-by-side replay share it.
-//! - **Arm**: each link's collision primitives (capsule: a cylinder closed by two hemispheres;
-//!   cylinder; sphere; box; a convex hull falls back to its bounding sphere) tessellated once in
-//!   the link frame, then placed with the recorded link pose. Triangles facing away from the
+//! - **Arm**: what decides each link's collisions, tessellated once in the link frame, then
+//!   placed with the recorded link pose: its fitted hull's faces where it has one, else its
+//!   collision shapes (capsule: a cylinder closed by two hemispheres; cylinder; sphere; box;
+//!   convex hull). Triangles facing away from the
 //!   camera are culled; the others are flat-shaded (Lambert: ambient 0.35 plus 0.65 · max(0,
 //!   n·l), the light above and behind the camera).
 //! - **Depth order**: the painter's algorithm: every triangle of the arm and the spheres, and
@@ -43,19 +44,12 @@
 //! changed, with unchanged pixels transparent, over the previous frame (disposal "keep").
 
 use std::error::Error as StdError;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use plotters::coord::Shift;
-use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use veer_env::{ArmEnv, Outcome};
-use veer_render::{
-    FONT_NAME, OBSTACLE_COLOR as OBSTACLE, REFERENCE_COLOR as REFERENCE, Scene,
-    TARGET_COLOR as TARGET, TRAIL_COLOR as TRAIL, register_font,
-};
+use veer_render::{Scene, register_font};
 use veer_rl::Policy;
 
 /// The 3-D view's pieces, from [`veer_render`].
@@ -63,7 +57,13 @@ pub use veer_render::{ArmMesh, RecordedEpisode, RecordedFrame};
 
 use crate::{Error, Result};
 
-type DrawResult = std::result::Result<(), Box<dyn StdError>>;
+mod charts;
+mod gif;
+
+use charts::{Charts, draw_chart_axes, draw_chart_curves, panel_text};
+use gif::GifWriter;
+
+pub(crate) type DrawResult = std::result::Result<(), Box<dyn StdError>>;
 
 /// How long the last frame of an episode is held beyond its step, s (not scaled by the speed).
 pub const END_HOLD_S: f64 = 1.0;
@@ -118,233 +118,31 @@ pub struct ReplayFile {
     pub stride: usize,
 }
 
-/// Runs one deterministic episode reset with `seed` (as [`crate::evaluation::rollout`] does)
-/// and records every step.
+/// Runs one deterministic episode reset with `seed` ([`crate::evaluation::run_episode`], as
+/// evaluations do) and records every step.
 pub fn record_episode(
     policy: &dyn Policy,
     env: &mut ArmEnv,
     seed: u64,
     label: &str,
 ) -> Result<RecordedEpisode> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut obs = env.reset_episode(Some(seed))?.to_vec();
-    let mut ep = RecordedEpisode::from_env(env, label, seed).map_err(render_error)?;
-    loop {
-        let a = policy.act(&obs, true, &mut rng)?;
-        let (_, terminated, truncated) = env.step_in_place(&a)?;
-        ep.push(env).map_err(render_error)?;
-        if terminated || truncated {
-            break;
+    let mut ep = None;
+    crate::evaluation::run_episode(policy, env, seed, |env, a| {
+        match (&mut ep, a) {
+            (None, _) => {
+                ep = Some(RecordedEpisode::from_env(env, label, seed).map_err(render_error)?)
+            }
+            (Some(ep), _) => ep.push(env).map_err(render_error)?,
         }
-        obs.copy_from_slice(env.observation());
-    }
+        Ok(())
+    })?;
+    let mut ep = ep.ok_or_else(|| Error::Config("the episode recorded nothing".into()))?;
     ep.outcome = env.outcome();
     Ok(ep)
 }
 
 fn render_error(e: veer_render::RenderError) -> Error {
     Error::Config(e.to_string())
-}
-
-fn font(size: u32) -> TextStyle<'static> {
-    (FONT_NAME, size).into_font().color(&BLACK)
-}
-
-fn outcome_text(o: Outcome) -> (&'static str, RGBColor) {
-    match o {
-        Outcome::Success => ("SUCCESS", RGBColor(20, 150, 50)),
-        Outcome::Collision => ("COLLISION", RGBColor(210, 30, 30)),
-        Outcome::Timeout => ("TIME-OUT", RGBColor(220, 120, 0)),
-        Outcome::Running => ("RUNNING", RGBColor(90, 90, 90)),
-    }
-}
-
-/// Header and, at the end, the outcome, over a 3-D panel at `(x0, y0, w, h)`.
-fn panel_text(
-    root: &DrawingArea<BitMapBackend<'_>, Shift>,
-    panel: (i32, i32, i32, i32),
-    ep: &RecordedEpisode,
-    k: usize,
-    heading: &str,
-) -> DrawResult {
-    let (x0, y0, w, h) = panel;
-    let k = k.min(ep.steps());
-    root.draw(&Text::new(heading.to_string(), (x0 + 8, y0 + 6), font(14)))?;
-    root.draw(&Text::new(
-        format!("t = {:.2} s   step {k}/{}", k as f64 * ep.dt_s, ep.steps()),
-        (x0 + 8, y0 + 24),
-        font(12),
-    ))?;
-    let legend = [
-        ("RRT reference", REFERENCE),
-        ("end-effector trail", TRAIL),
-        ("target", TARGET),
-    ];
-    let mut y = y0 + h - 16;
-    for (name, c) in legend.iter().rev() {
-        if *name == "RRT reference" && ep.reference_m.is_empty() {
-            continue;
-        }
-        root.draw(&PathElement::new(
-            vec![(x0 + 8, y + 6), (x0 + 24, y + 6)],
-            c.stroke_width(3),
-        ))?;
-        root.draw(&Text::new(name.to_string(), (x0 + 28, y), font(11)))?;
-        y -= 14;
-    }
-    if k == ep.steps() && ep.outcome != Outcome::Running {
-        let (s, c) = outcome_text(ep.outcome);
-        let style = (FONT_NAME, 24).into_font().color(&c);
-        let (tw, th) = root.estimate_text_size(s, &style)?;
-        let (tw, th) = (tw as i32, th as i32);
-        let x = x0 + w - tw - 16;
-        let y = y0 + 46;
-        let frame = [(x - 8, y - 5), (x + tw + 8, y + th + 5)];
-        root.draw(&Rectangle::new(frame, WHITE.mix(0.85).filled()))?;
-        root.draw(&Rectangle::new(frame, c.stroke_width(2)))?;
-        root.draw(&Text::new(s, (x, y), style))?;
-    }
-    Ok(())
-}
-
-type Coords = Cartesian2d<RangedCoordf64, RangedCoordf64>;
-
-/// Mapping of the two time-series charts, fixed over an episode.
-#[derive(Clone)]
-struct Charts {
-    target: Coords,
-    obstacle: Coords,
-}
-
-fn finite_max(v: impl Iterator<Item = f64>) -> Option<f64> {
-    v.filter(|x| x.is_finite()).reduce(f64::max)
-}
-
-fn finite_min(v: impl Iterator<Item = f64>) -> Option<f64> {
-    v.filter(|x| x.is_finite()).reduce(f64::min)
-}
-
-/// Draws the charts' axes (static) at `(x0, y0, w, h)`, returning their coordinates.
-fn draw_chart_axes(
-    root: &DrawingArea<BitMapBackend<'_>, Shift>,
-    area: (i32, i32, i32, i32),
-    ep: &RecordedEpisode,
-) -> std::result::Result<Charts, Box<dyn StdError>> {
-    let (x0, y0, w, h) = area;
-    let t_end = (ep.steps().max(1) as f64) * ep.dt_s;
-    let top = root.clone().shrink((x0, y0), (w as u32, (h / 2) as u32));
-    let bottom = root
-        .clone()
-        .shrink((x0, y0 + h / 2), (w as u32, (h - h / 2) as u32));
-    let dmax = finite_max(ep.frames.iter().map(|f| f.target_distance_m)).unwrap_or(1.0);
-    let omin = finite_min(ep.frames.iter().map(|f| f.min_distance_m)).unwrap_or(0.0);
-    let omax = finite_max(ep.frames.iter().map(|f| f.min_distance_m)).unwrap_or(1.0);
-    let (olo, ohi) = (
-        omin.min(0.0).min(ep.collision_margin_m),
-        omax.max(ep.collision_margin_m + 0.05),
-    );
-    let pad = 0.06 * (ohi - olo).max(1e-3);
-    let build = |area: &DrawingArea<BitMapBackend<'_>, Shift>,
-                 y: std::ops::Range<f64>,
-                 title: &str,
-                 x_desc: Option<&str>|
-     -> std::result::Result<Coords, Box<dyn StdError>> {
-        let mut chart = ChartBuilder::on(area)
-            .margin(6)
-            .margin_top(22)
-            .x_label_area_size(if x_desc.is_some() { 32 } else { 18 })
-            .y_label_area_size(42)
-            .build_cartesian_2d(0.0..t_end, y)?;
-        let mut mesh = chart.configure_mesh();
-        mesh.light_line_style(WHITE.mix(0.0))
-            .x_labels(6)
-            .y_labels(5)
-            .label_style(font(10));
-        if let Some(d) = x_desc {
-            mesh.x_desc(d).axis_desc_style(font(11));
-        }
-        mesh.draw()?;
-        area.draw(&Text::new(title.to_string(), (48, 4), font(12)))?;
-        Ok(chart.as_coord_spec().clone())
-    };
-    let target = build(
-        &top,
-        0.0..dmax * 1.08 + 1e-3,
-        "distance to the target (m)",
-        None,
-    )?;
-    let obstacle = build(
-        &bottom,
-        (olo - pad)..(ohi + pad),
-        "closest obstacle distance (m)",
-        Some("time (s)"),
-    )?;
-    // Dashed lines: the success radius and the collision margin.
-    for (coords, y, label, color) in [
-        (
-            &target,
-            ep.success_radius_m,
-            "success radius",
-            RGBColor(20, 150, 50),
-        ),
-        (
-            &obstacle,
-            ep.collision_margin_m,
-            "margin",
-            RGBColor(210, 30, 30),
-        ),
-    ] {
-        let (a, b) = (coords.translate(&(0.0, y)), coords.translate(&(t_end, y)));
-        let mut x = a.0;
-        while x < b.0 {
-            root.draw(&PathElement::new(
-                vec![(x, a.1), ((x + 6).min(b.0), a.1)],
-                color.stroke_width(1),
-            ))?;
-            x += 10;
-        }
-        let text = format!("{label} {y:.2} m");
-        let style = (FONT_NAME, 10).into_font().color(&color);
-        let (tw, _) = root.estimate_text_size(&text, &style)?;
-        root.draw(&Text::new(text, (b.0 - tw as i32 - 4, a.1 - 13), style))?;
-    }
-    Ok(Charts { target, obstacle })
-}
-
-/// Curves up to frame `k`.
-fn draw_chart_curves(
-    root: &DrawingArea<BitMapBackend<'_>, Shift>,
-    charts: &Charts,
-    ep: &RecordedEpisode,
-    k: usize,
-) -> DrawResult {
-    let k = k.min(ep.steps());
-    for (coords, get, color) in [
-        (
-            &charts.target,
-            (|f: &RecordedFrame| f.target_distance_m) as fn(&RecordedFrame) -> f64,
-            TARGET,
-        ),
-        (
-            &charts.obstacle,
-            |f: &RecordedFrame| f.min_distance_m,
-            OBSTACLE,
-        ),
-    ] {
-        let pts: Vec<(i32, i32)> = ep.frames[..=k]
-            .iter()
-            .enumerate()
-            .filter(|(_, f)| get(f).is_finite())
-            .map(|(i, f)| coords.translate(&(i as f64 * ep.dt_s, get(f))))
-            .collect();
-        if pts.len() >= 2 {
-            root.draw(&PathElement::new(pts.clone(), color.stroke_width(2)))?;
-        }
-        if let Some(&last) = pts.last() {
-            root.draw(&Circle::new(last, 3, color.filled()))?;
-        }
-    }
-    Ok(())
 }
 
 /// The frames of a `steps`-step episode that are kept at `speed` and the delay of each: the
@@ -378,151 +176,6 @@ pub fn frame_schedule(steps: usize, dt_s: f64, speed: f64) -> (usize, Vec<(usize
         })
         .collect();
     (stride, out)
-}
-
-/// A GIF written frame by frame with one palette and frame differencing.
-struct GifWriter {
-    path: PathBuf,
-    size: (u32, u32),
-    encoder: gif::Encoder<BufWriter<std::fs::File>>,
-    lut: Vec<u8>,
-    previous: Option<Vec<u8>>,
-    frames: usize,
-    duration_cs: u64,
-}
-
-/// The palette index left transparent (pixels equal to the previous frame's).
-const TRANSPARENT: u8 = 255;
-
-fn lut_index(r: u8, g: u8, b: u8) -> usize {
-    ((r as usize >> 3) << 10) | ((g as usize >> 3) << 5) | (b as usize >> 3)
-}
-
-impl GifWriter {
-    /// Opens `path`, with a palette trained on `samples` (RGB frames of `size`).
-    fn create(path: &Path, size: (u32, u32), samples: &[Vec<u8>]) -> Result<GifWriter> {
-        let fail = |reason: String| Error::Plot {
-            path: path.to_path_buf(),
-            reason,
-        };
-        let (w, h) = (
-            u16::try_from(size.0).map_err(|_| fail("too wide for a GIF".into()))?,
-            u16::try_from(size.1).map_err(|_| fail("too tall for a GIF".into()))?,
-        );
-        let mut rgba = Vec::with_capacity(samples.iter().map(|s| s.len() / 3 * 4).sum());
-        for s in samples {
-            for p in s.chunks_exact(3) {
-                rgba.extend_from_slice(&[p[0], p[1], p[2], 255]);
-            }
-        }
-        let nq = color_quant::NeuQuant::new(10, 255, &rgba);
-        let mut palette = nq.color_map_rgb();
-        palette.resize(256 * 3, 0);
-        let mut lut = vec![0u8; 1 << 15];
-        for r in 0..32u8 {
-            for g in 0..32u8 {
-                for b in 0..32u8 {
-                    let px = [r << 3 | 4, g << 3 | 4, b << 3 | 4, 255];
-                    lut[lut_index(px[0], px[1], px[2])] = nq.index_of(&px).min(254) as u8;
-                }
-            }
-        }
-        if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(d).map_err(|e| Error::io(d, e))?;
-        }
-        let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
-        let mut encoder = gif::Encoder::new(BufWriter::new(file), w, h, &palette)
-            .map_err(|e| fail(e.to_string()))?;
-        encoder
-            .set_repeat(gif::Repeat::Infinite)
-            .map_err(|e| fail(e.to_string()))?;
-        Ok(GifWriter {
-            path: path.to_path_buf(),
-            size,
-            encoder,
-            lut,
-            previous: None,
-            frames: 0,
-            duration_cs: 0,
-        })
-    }
-
-    fn push(&mut self, rgb: &[u8], delay_cs: u16) -> Result<()> {
-        let (w, h) = (self.size.0 as usize, self.size.1 as usize);
-        let idx: Vec<u8> = rgb
-            .chunks_exact(3)
-            .map(|p| self.lut[lut_index(p[0], p[1], p[2])])
-            .collect();
-        let mut frame = gif::Frame {
-            delay: delay_cs,
-            dispose: gif::DisposalMethod::Keep,
-            ..gif::Frame::default()
-        };
-        let sub: Vec<u8>;
-        match &self.previous {
-            None => {
-                frame.width = w as u16;
-                frame.height = h as u16;
-                frame.buffer = std::borrow::Cow::Borrowed(&idx);
-            }
-            Some(prev) => {
-                let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
-                for y in 0..h {
-                    let row = y * w;
-                    for x in 0..w {
-                        if idx[row + x] != prev[row + x] {
-                            x0 = x0.min(x);
-                            x1 = x1.max(x);
-                            y0 = y0.min(y);
-                            y1 = y1.max(y);
-                        }
-                    }
-                }
-                if x0 > x1 {
-                    // Nothing changed: one transparent pixel.
-                    (x0, y0, x1, y1) = (0, 0, 0, 0);
-                    sub = vec![TRANSPARENT];
-                } else {
-                    let mut v = Vec::with_capacity((x1 - x0 + 1) * (y1 - y0 + 1));
-                    for y in y0..=y1 {
-                        for x in x0..=x1 {
-                            let i = y * w + x;
-                            v.push(if idx[i] == prev[i] {
-                                TRANSPARENT
-                            } else {
-                                idx[i]
-                            });
-                        }
-                    }
-                    sub = v;
-                }
-                frame.left = x0 as u16;
-                frame.top = y0 as u16;
-                frame.width = (x1 - x0 + 1) as u16;
-                frame.height = (y1 - y0 + 1) as u16;
-                frame.transparent = Some(TRANSPARENT);
-                frame.buffer = std::borrow::Cow::Borrowed(&sub);
-            }
-        }
-        self.encoder.write_frame(&frame).map_err(|e| Error::Plot {
-            path: self.path.clone(),
-            reason: e.to_string(),
-        })?;
-        self.frames += 1;
-        self.duration_cs += u64::from(delay_cs);
-        self.previous = Some(idx);
-        Ok(())
-    }
-
-    fn finish(self) -> Result<(PathBuf, usize, u64)> {
-        let path = self.path.clone();
-        let mut w = self.encoder.into_inner().map_err(|e| Error::Plot {
-            path: path.clone(),
-            reason: e.to_string(),
-        })?;
-        std::io::Write::flush(&mut w).map_err(|e| Error::io(&path, e))?;
-        Ok((path, self.frames, self.duration_cs))
-    }
 }
 
 /// Draws into an RGB buffer of `size`, mapping drawing errors to [`Error::Plot`] at `path`.

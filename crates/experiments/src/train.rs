@@ -2,12 +2,11 @@
 //! summary and plots; resumable.
 
 use std::path::{Path, PathBuf};
-use std::time::{SystemTime, UNIX_EPOCH};
 
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::{Deserialize, Serialize};
 use veer_env::ArmEnv;
-use veer_rl::checkpoint::{read_json, write_atomic, write_json};
+use veer_rl::checkpoint::{write_atomic, write_json};
 
 use crate::agent::Agent;
 use crate::config::{Algo, RunConfig, guidance_name};
@@ -15,20 +14,11 @@ use crate::evaluation::{EvalStats, Evaluation, evaluate};
 use crate::logs::{
     CHECKPOINTS, LoggerSchedule, RunLogger, clear_logs, last_logged_step, restore_logs,
 };
+use crate::run_dir::{
+    CONFIG_TOML, DEMOS_JSON, EVAL_FINAL_JSON, FINAL_TRACES, MODEL, RunLock, SUMMARY_JSON, find_run,
+    model_dir, read_summary, record_resume, run_prefix, timestamp, write_provenance,
+};
 use crate::{Error, Result};
-
-/// The resolved configuration of a run.
-pub const CONFIG_TOML: &str = "config.toml";
-/// The final evaluation with traces and action histograms.
-pub const EVAL_FINAL_JSON: &str = "eval_final.json";
-/// The run's summary; present once the run has finished.
-pub const SUMMARY_JSON: &str = "summary.json";
-/// The final model.
-pub const MODEL: &str = "model";
-/// What the demonstrations were (episodes, transitions, mean return), for runs that have them.
-pub const DEMOS_JSON: &str = "demos.json";
-/// Traces kept by the final evaluation.
-pub const FINAL_TRACES: usize = 5;
 
 /// How a finished run did.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -64,8 +54,6 @@ pub struct TrainOptions {
     pub progress: Option<MultiProgress>,
     /// Show progress at all.
     pub show_progress: bool,
-    /// Write the run's plots at the end.
-    pub plots: bool,
 }
 
 impl Default for TrainOptions {
@@ -75,88 +63,8 @@ impl Default for TrainOptions {
             resume: false,
             progress: None,
             show_progress: true,
-            plots: true,
         }
     }
-}
-
-/// UTC `YYYYMMDDTHHMMSS` of now.
-fn timestamp() -> String {
-    let secs = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map(|d| d.as_secs() as i64)
-        .unwrap_or(0);
-    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
-    // Howard Hinnant's civil-from-days.
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}{m:02}{d:02}T{:02}{:02}{:02}",
-        rem / 3600,
-        rem / 60 % 60,
-        rem % 60
-    )
-}
-
-/// The run folder name's prefix: `{scenario}__{algo}__{guidance}__{seed}__`.
-pub fn run_prefix(config: &RunConfig) -> String {
-    format!(
-        "{}__{}__{}__{}__",
-        config.scenario(),
-        config.algo.name(),
-        guidance_name(config.guidance()),
-        config.seed
-    )
-}
-
-/// Every run folder under `out` for this scenario and seed, oldest first (names end in their
-/// creation time).
-fn run_dirs(out: &Path, config: &RunConfig) -> Result<Vec<PathBuf>> {
-    let prefix = run_prefix(config);
-    let entries = match std::fs::read_dir(out) {
-        Ok(e) => e,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(e) => return Err(Error::io(out, e)),
-    };
-    let mut dirs = Vec::new();
-    for e in entries {
-        let e = e.map_err(|e| Error::io(out, e))?;
-        if e.file_name().to_string_lossy().starts_with(&prefix) && e.path().is_dir() {
-            dirs.push(e.path());
-        }
-    }
-    dirs.sort();
-    Ok(dirs)
-}
-
-/// The run folder `--resume` continues: the newest unfinished one of this scenario and seed
-/// under `out`, else the newest finished one; `None` if there is none.
-pub fn find_run(out: &Path, config: &RunConfig) -> Result<Option<PathBuf>> {
-    let dirs = run_dirs(out, config)?;
-    let unfinished = dirs.iter().rev().find(|d| !d.join(SUMMARY_JSON).exists());
-    Ok(unfinished.or(dirs.last()).cloned())
-}
-
-/// The newest complete checkpoint of a run (`latest`, or `latest.old` if a crash hit the
-/// moment of replacing it), without checking it.
-pub fn latest_checkpoint(run_dir: &Path) -> Option<PathBuf> {
-    let c = run_dir.join(CHECKPOINTS);
-    ["latest", "latest.old"]
-        .into_iter()
-        .map(|n| c.join(n))
-        .find(|p| p.join("trainer.json").is_file())
-}
-
-/// Reads a finished run's summary.
-pub fn read_summary(run_dir: &Path) -> Result<RunSummary> {
-    Ok(read_json(&run_dir.join(SUMMARY_JSON))?)
 }
 
 fn progress_bar(opts: &TrainOptions, total: u64, label: &str) -> ProgressBar {
@@ -176,36 +84,6 @@ fn progress_bar(opts: &TrainOptions, total: u64, label: &str) -> ProgressBar {
     );
     bar.set_prefix(label.to_string());
     bar
-}
-
-/// The file a training process holds locked (`flock`) while it trains a run folder.
-pub const LOCK_FILE: &str = "train.lock";
-
-/// An exclusive lock on a run folder, released when dropped (or when the process dies).
-#[derive(Debug)]
-pub struct RunLock {
-    _file: std::fs::File,
-}
-
-impl RunLock {
-    /// Locks `run_dir`, or fails at once if another process holds it.
-    pub fn acquire(run_dir: &Path) -> Result<Self> {
-        let path = run_dir.join(LOCK_FILE);
-        let file = std::fs::OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(&path)
-            .map_err(|e| Error::io(&path, e))?;
-        match file.try_lock() {
-            Ok(()) => Ok(RunLock { _file: file }),
-            Err(std::fs::TryLockError::WouldBlock) => Err(Error::Resume {
-                dir: run_dir.to_path_buf(),
-                reason: format!("another process is training it (it holds {LOCK_FILE})"),
-            }),
-            Err(std::fs::TryLockError::Error(e)) => Err(Error::io(&path, e)),
-        }
-    }
 }
 
 /// The fields (dotted TOML paths) where two configurations differ, `threads` aside (it changes
@@ -286,14 +164,15 @@ fn resume_point(dir: &Path, config: &RunConfig) -> Result<Option<PathBuf>> {
 }
 
 /// Trains one run under `opts.out` (or resumes it), then evaluates it, writes its summary and
-/// plots, and returns the summary.
+/// returns it. The report (plots, replays, `report.md`) is the caller's to draw afterwards
+/// ([`crate::report::report_run`]), so that a drawing failure cannot fail a finished run.
 ///
 /// With `opts.resume` it continues the newest unfinished run of the same scenario and seed,
 /// exactly: it refuses (with [`Error::Resume`]) a folder whose `config.toml` is missing or
 /// differs from `config` (`threads` aside), whose checkpoint is missing or damaged, or whose
 /// logs do not match the checkpoint, and it never truncates a log before the checkpoint that
-/// log must match is loaded. A finished run is returned as it is (its report written if a
-/// crash left it out). A process holds the run folder's [`LOCK_FILE`] while it trains.
+/// log must match is loaded. A finished run is returned as it is. A process holds the run
+/// folder's [`crate::run_dir::LOCK_FILE`] while it trains.
 pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
     let requested = config.resolved()?;
     let notice = |msg: String| {
@@ -316,9 +195,6 @@ pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
             let lock = RunLock::acquire(&dir)?;
             if dir.join(SUMMARY_JSON).exists() {
                 let summary = read_summary(&dir)?;
-                if opts.plots && !dir.join(crate::report::REPORT_MD).is_file() {
-                    crate::report::write_report(&dir, &dir)?;
-                }
                 notice(format!("{} finished already", dir.display()));
                 return Ok(summary);
             }
@@ -360,6 +236,7 @@ pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
             let lock = RunLock::acquire(&dir)?;
             let text = requested.to_toml()?;
             write_atomic(&dir.join(CONFIG_TOML), |w| w.write_all(text.as_bytes()))?;
+            write_provenance(&dir)?;
             (dir, requested, lock)
         }
     };
@@ -380,6 +257,7 @@ pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
                 });
             }
             restore_logs(&dir, &ckpt, step)?;
+            record_resume(&dir, step)?;
             notice(format!(
                 "resuming {} at step {step} of {}",
                 dir.display(),
@@ -450,9 +328,6 @@ pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
     write_json(&dir.join(SUMMARY_JSON), &summary)?;
     // What the run wrote must read back (a resume or report reads it).
     let summary = read_summary(&dir)?;
-    if opts.plots {
-        crate::report::write_report(&dir, &dir)?;
-    }
     bar.finish_with_message(format!(
         "success {:.0}%",
         100.0 * summary.final_eval.success_rate
@@ -464,14 +339,10 @@ pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
 /// unfinished run.
 pub(crate) fn load_run(run_dir: &Path) -> Result<(RunConfig, Agent)> {
     let config = RunConfig::from_file(run_dir.join(CONFIG_TOML))?.resolved()?;
-    let model = if run_dir.join(MODEL).join("trainer.json").is_file() {
-        run_dir.join(MODEL)
-    } else {
-        latest_checkpoint(run_dir).ok_or_else(|| Error::Malformed {
-            path: run_dir.to_path_buf(),
-            reason: "no model and no checkpoint in this run folder".into(),
-        })?
-    };
+    let model = model_dir(run_dir).ok_or_else(|| Error::Malformed {
+        path: run_dir.to_path_buf(),
+        reason: "no model and no checkpoint in this run folder".into(),
+    })?;
     veer_rl::set_num_threads(config.threads);
     let agent = Agent::load(config.algo, &model)?;
     Ok((config, agent))

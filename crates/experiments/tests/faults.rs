@@ -230,11 +230,31 @@ fn resume_refuses_what_it_cannot_continue_exactly() {
     assert!(!o.status.success());
     assert!(text(&o).contains("total_steps"), "{}", text(&o));
 
+    // The folder names its geometry and what built it; another geometry is refused.
+    let toml = std::fs::read_to_string(base.join("config.toml")).unwrap();
+    assert!(toml.contains("geometry = \"fitted\""), "{toml}");
+    let provenance = std::fs::read_to_string(base.join("provenance.json")).unwrap();
+    assert!(
+        provenance.contains("\"veer_version\": \"0.1.0\""),
+        "{provenance}"
+    );
+    let out = root.join("other_geometry");
+    copy_dir(&base, &out.join(&name));
+    let other = root.join("primitives.toml");
+    std::fs::write(
+        &other,
+        CONFIG.replace("[env]\n", "[env]\ngeometry = \"primitives\"\n"),
+    )
+    .unwrap();
+    let o = train(&other, &out, &["--resume"]).output().unwrap();
+    assert!(!o.status.success());
+    assert!(text(&o).contains("env.geometry"), "{}", text(&o));
+
     // A second process on the same folder: refused while the first holds it.
     let out = root.join("locked");
     let run = out.join(&name);
     copy_dir(&base, &run);
-    let lock = veer_experiments::train::RunLock::acquire(&run).unwrap();
+    let lock = veer_experiments::run_dir::RunLock::acquire(&run).unwrap();
     let o = train(&config, &out, &["--resume"]).output().unwrap();
     assert!(!o.status.success());
     assert!(text(&o).contains("another process"), "{}", text(&o));
@@ -256,6 +276,11 @@ fn resume_refuses_what_it_cannot_continue_exactly() {
     let said = format!("resuming {} at step {step} of 4000", run.display());
     assert!(text(&o).contains(&said), "{said}: {}", text(&o));
     assert!(run.join("summary.json").is_file() && run.join("report.md").is_file());
+    let provenance = std::fs::read_to_string(run.join("provenance.json")).unwrap();
+    assert!(
+        provenance.contains(&format!("\"step\": {step}")),
+        "{provenance}"
+    );
     let _ = std::fs::remove_dir_all(&root);
 }
 

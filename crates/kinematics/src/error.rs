@@ -1,9 +1,19 @@
 //! The crate's one error type.
 
+use crate::num::Num;
+
 /// Everything that can go wrong when loading a robot or computing its kinematics.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum KinematicsError {
+    /// The URDF has more links than [`crate::MAX_LINKS`].
+    #[error("the URDF has {links} links, more than the {limit} accepted")]
+    TooManyLinks {
+        /// Links in the document.
+        links: usize,
+        /// The bound.
+        limit: usize,
+    },
     /// The URDF text could not be parsed.
     #[error("malformed URDF: {0}")]
     Urdf(#[from] urdf_rs::UrdfError),
@@ -103,7 +113,7 @@ pub enum KinematicsError {
         element: String,
     },
     /// A value in the URDF is larger in magnitude than the crate accepts (see [`crate::MAX_LENGTH_M`]).
-    #[error("{element}: {value} exceeds the bound of {limit} in magnitude")]
+    #[error("{element}: {} exceeds the bound of {} in magnitude", Num(*value), Num(*limit))]
     ValueOutOfRange {
         /// Where the value was found.
         element: String,
@@ -123,7 +133,7 @@ pub enum KinematicsError {
         kind: &'static str,
     },
     /// One attribute of a joint's `<limit>` is NaN, infinite, negative or out of range.
-    #[error("joint `{joint}` has an invalid limit {attribute} = {value}: {reason}")]
+    #[error("joint `{joint}` has an invalid limit {attribute} = {}: {reason}", Num(*value))]
     InvalidLimit {
         /// The joint.
         joint: String,
@@ -135,7 +145,11 @@ pub enum KinematicsError {
         reason: &'static str,
     },
     /// A joint's lower limit is above its upper limit.
-    #[error("joint `{joint}` has invalid limits [{lower}, {upper}]: lower is above upper")]
+    #[error(
+        "joint `{joint}` has invalid limits [{}, {}]: lower is above upper",
+        Num(*lower),
+        Num(*upper)
+    )]
     InvalidLimits {
         /// The joint.
         joint: String,
@@ -183,7 +197,7 @@ pub enum KinematicsError {
         got: usize,
     },
     /// A joint value is NaN or infinite.
-    #[error("q[{index}] is not finite ({value})")]
+    #[error("q[{index}] is not finite ({})", Num(*value))]
     NonFiniteJoint {
         /// Index in movable-joint order.
         index: usize,
@@ -191,7 +205,12 @@ pub enum KinematicsError {
         value: f64,
     },
     /// A joint value lies outside its limits.
-    #[error("joint `{joint}` at {value} is outside [{lower}, {upper}]")]
+    #[error(
+        "joint `{joint}` at {} is outside [{}, {}]",
+        Num(*value),
+        Num(*lower),
+        Num(*upper)
+    )]
     JointOutOfRange {
         /// The joint.
         joint: String,

@@ -34,18 +34,22 @@ mod ik;
 mod jacobian;
 mod lanes;
 mod limits;
+mod num;
 mod robot;
 mod scan;
+mod signature;
 mod trig;
 
 pub use error::{KinematicsError, Result};
 pub use ik::{IkConfig, IkSolution, IkTarget};
 pub use lanes::{Lanes, PoseLanes};
+pub use num::Num;
 pub use robot::{
-    Geometry, Joint, JointKind, JointLimits, KUKA_IIWA_URDF, Link, MAX_LENGTH_M, Mimic, Robot,
-    Shape,
+    Geometry, Joint, JointKind, JointLimits, KUKA_IIWA_URDF, Link, MAX_LENGTH_M, MAX_LINKS, Mimic,
+    Robot, Shape,
 };
 pub use scan::{MAX_URDF_BYTES, MAX_URDF_DEPTH};
+pub use signature::{JointSignature, KinematicSignature, SIGNATURE_TOLERANCE};
 
 /// Re-export of the linear-algebra crate used in the API.
 pub use nalgebra;

@@ -7,6 +7,7 @@ use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 
 use crate::error::{KinematicsError, Result};
 use crate::scan::{self, LimitAttrs, MAX_URDF_BYTES, Scan, ScannedJoint};
+use crate::signature::KinematicSignature;
 
 /// The built-in KUKA LBR iiwa 7 description (kinematics of PyBullet's `kuka_iiwa/model.urdf`,
 /// primitive collision shapes).
@@ -20,6 +21,11 @@ pub const KUKA_IIWA_URDF: &str = include_str!("../assets/kuka_iiwa.urdf");
 /// queries far from overflow (values near `1e308` would otherwise turn into `inf` and NaN
 /// downstream). The collision crate bounds sphere obstacles by the same value.
 pub const MAX_LENGTH_M: f64 = 1.0e3;
+
+/// The most links (and so joints) a robot may have: 1,024. Real descriptions have fewer than a
+/// hundred; the bound keeps the per-link tables of the crates downstream (pairs of links for
+/// self-collision, an `n x n` matrix) small, whatever a file holds.
+pub const MAX_LINKS: usize = 1024;
 
 /// The kind of a joint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -198,13 +204,33 @@ pub struct Robot {
     /// `steps[i - 1]` computes link `i` (the root has no step).
     pub(crate) steps: Vec<FkStep>,
     source_dir: Option<PathBuf>,
+    /// Made by [`Robot::kuka_iiwa`].
+    builtin: bool,
 }
 
 impl Robot {
     /// The built-in KUKA LBR iiwa 7 (links `lbr_iiwa_link_0..7`, joints `lbr_iiwa_joint_1..7`).
     pub fn kuka_iiwa() -> Robot {
         // The asset is part of the crate and is tested; failing here would be a build defect.
-        Robot::from_urdf_str(KUKA_IIWA_URDF).expect("the built-in KUKA iiwa URDF is valid")
+        let robot =
+            Robot::from_urdf_str(KUKA_IIWA_URDF).expect("the built-in KUKA iiwa URDF is valid");
+        Robot {
+            builtin: true,
+            ..robot
+        }
+    }
+
+    /// Whether this robot was made by [`Robot::kuka_iiwa`] (not read from a file, even one with
+    /// the same content). Collision models of the built-in iiwa default to its fitted hulls;
+    /// a robot from a file keeps the shapes its URDF gives unless asked otherwise.
+    pub fn is_builtin_kuka_iiwa(&self) -> bool {
+        self.builtin
+    }
+
+    /// What identifies the robot's kinematics: its links, and each joint's kind, links, origin,
+    /// axis and limits ([`KinematicSignature`]).
+    pub fn signature(&self) -> KinematicSignature {
+        KinematicSignature::of(self)
     }
 
     /// Parses a URDF document.
@@ -491,6 +517,13 @@ fn build(
     if urdf.links.is_empty() {
         return Err(KinematicsError::NoLinks);
     }
+    let elements = urdf.links.len().max(urdf.joints.len());
+    if elements > MAX_LINKS {
+        return Err(KinematicsError::TooManyLinks {
+            links: elements,
+            limit: MAX_LINKS,
+        });
+    }
     // Names, in document order.
     let mut doc_link: HashMap<&str, usize> = HashMap::new();
     for (i, l) in urdf.links.iter().enumerate() {
@@ -716,6 +749,7 @@ fn build(
         movable,
         steps,
         source_dir,
+        builtin: false,
     })
 }
 

@@ -64,11 +64,13 @@ fn scenario(file: Option<&str>, overrides: Option<&str>) -> Result<ArmEnvConfig,
     Ok(config)
 }
 
-/// The resolved scenario as JSON: the paper's preset, then `file`, then `overrides` (JSON).
+/// The resolved scenario as JSON: the paper's preset, then `file`, then `overrides` (JSON), with
+/// the collision geometry named (`ArmEnvConfig::resolve_geometry`).
 #[pyfunction]
 #[pyo3(signature = (file=None, overrides=None))]
 fn resolve_config(file: Option<&str>, overrides: Option<&str>) -> PyResult<String> {
-    let config = scenario(file, overrides).map_err(py_err)?;
+    let mut config = scenario(file, overrides).map_err(py_err)?;
+    config.resolve_geometry();
     serde_json::to_string(&config).map_err(|e| PyValueError::new_err(e.to_string()))
 }
 

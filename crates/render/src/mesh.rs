@@ -1,4 +1,5 @@
-//! The arm's collision primitives as a triangle mesh, tessellated once in the link frames.
+//! The arm's collision geometry as a triangle mesh, tessellated once in the link frames: the
+//! fitted hull of each link that has one (what decides its distances), else its shapes.
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use veer_collision::{RobotCollisionModel, ShapeKind};
@@ -10,7 +11,7 @@ pub(crate) struct Tri3 {
     pub(crate) n: Vector3<f64>,
 }
 
-/// The arm's collision primitives as triangles, per link, in the link frames.
+/// The arm's collision geometry as triangles, per link, in the link frames.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ArmMesh {
     pub(crate) links: Vec<Vec<Tri3>>,
@@ -22,15 +23,22 @@ const ARM_SIDES: usize = 14;
 const ARM_HALF_RINGS: usize = 4;
 
 impl ArmMesh {
-    /// Tessellates every link's collision shapes.
+    /// Tessellates what decides each link's distances: its fitted hull where it has one
+    /// ([`veer_collision::ModelGeometry::Fitted`]), else its collision shapes (primitives, or
+    /// convex hulls).
     pub fn from_model(model: &RobotCollisionModel) -> Self {
         let links = model
             .links()
             .iter()
             .map(|l| {
                 let mut tris = Vec::new();
-                for s in l.shapes() {
-                    shape_triangles(s, &mut tris);
+                match l.hull() {
+                    Some(h) => shape_triangles(h.shape(), &mut tris),
+                    None => {
+                        for s in l.shapes() {
+                            shape_triangles(s, &mut tris);
+                        }
+                    }
                 }
                 tris
             })
@@ -97,17 +105,63 @@ fn shape_triangles(s: &veer_collision::CollisionShape, out: &mut Vec<Tri3>) {
             link_from_shape,
             half_extents_m,
         } => box_triangles(link_from_shape, half_extents_m, out),
-        _ => {
-            let c = s.bounding_center_m();
-            let iso = Isometry3::translation(c.x, c.y, c.z);
-            revolve(
-                &iso,
-                &capsule_rings(s.bounding_radius_m(), 0.0, ARM_HALF_RINGS),
-                ARM_SIDES,
-                out,
-            );
-        }
+        ShapeKind::ConvexHull {
+            link_from_shape, ..
+        } => match s.parry_shape().as_convex_polyhedron() {
+            Some(poly) => polyhedron_triangles(link_from_shape, poly, out),
+            None => sphere_around(s, out),
+        },
+        _ => sphere_around(s, out),
     }
+}
+
+/// A convex polyhedron's faces as triangles (outward normals), placed by `iso`.
+fn polyhedron_triangles(
+    iso: &Isometry3<f64>,
+    poly: &veer_collision::parry::shape::ConvexPolyhedron,
+    out: &mut Vec<Tri3>,
+) {
+    let (vertices, indices) = poly.to_trimesh();
+    let points: Vec<Point3<f64>> = vertices
+        .iter()
+        .map(|v| iso * Point3::new(v.x, v.y, v.z))
+        .collect();
+    if points.is_empty() {
+        return;
+    }
+    let centre = points.iter().fold(Vector3::zeros(), |c, p| c + p.coords) / points.len() as f64;
+    for [a, b, c] in indices {
+        let (Some(a), Some(b), Some(c)) = (
+            points.get(a as usize),
+            points.get(b as usize),
+            points.get(c as usize),
+        ) else {
+            continue;
+        };
+        let n = (b - a).cross(&(c - a));
+        let Some(n) = n.try_normalize(1e-15) else {
+            continue;
+        };
+        // outward: away from the centre of a convex body
+        let (v, n) = if n.dot(&(a.coords - centre)) >= 0.0 {
+            ([*a, *b, *c], n)
+        } else {
+            ([*a, *c, *b], -n)
+        };
+        out.push(Tri3 { v, n });
+    }
+}
+
+/// A sphere enclosing `s`, for shapes without a tessellation of their own.
+fn sphere_around(s: &veer_collision::CollisionShape, out: &mut Vec<Tri3>) {
+    let c = s.bounding_center_m();
+    let iso = Isometry3::translation(c.x, c.y, c.z);
+    revolve(
+        &iso,
+        &capsule_rings(s.bounding_radius_m(), 0.0, ARM_HALF_RINGS),
+        ARM_SIDES,
+        out,
+    );
 }
 
 /// The rotation taking +z to `d` (identity for a zero vector).

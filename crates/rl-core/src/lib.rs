@@ -49,6 +49,7 @@ mod pool;
 #[cfg(feature = "nn")]
 mod simd;
 mod space;
+pub mod team;
 mod toy;
 pub mod trainer;
 
@@ -69,10 +70,11 @@ pub use optim::{Adam, AdamConfig};
 pub use pendulum::{Pendulum, PendulumError};
 pub use pool::join;
 pub use space::BoxSpace;
+pub use team::Team;
 pub use toy::{ToyReach, ToyReachError};
 pub use trainer::{
-    DemoSummary, LoopConfig, OffPolicyAgent, OffPolicyTrainer, Teacher, TrainState, TrainerView,
-    demo_episode_seed, rng_stream, streams,
+    DemoSummary, LoopConfig, OffPolicyAgent, OffPolicyTrainer, TRAINER_JSON, Teacher, TrainState,
+    TrainerView, demo_episode_seed, rng_stream, streams,
 };
 
 static NUM_THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);

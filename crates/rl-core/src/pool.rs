@@ -4,64 +4,18 @@
 //! together), then parks, so an idle pool costs nothing. Starting a thread per product would cost
 //! more than the product on some machines (0.15–4 ms on a shared VM).
 
-#![allow(unsafe_code)]
+use std::sync::{Mutex, OnceLock};
+use std::time::Duration;
 
-use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex, OnceLock};
-use std::thread::Thread;
-use std::time::{Duration, Instant};
-
-const IDLE: usize = 0;
-const POSTED: usize = 1;
-const DONE: usize = 2;
-const PANICKED: usize = 3;
+use crate::team::Team;
 
 /// How long an idle helper spins before it parks.
 const SPIN: Duration = Duration::from_millis(1);
 
-/// A part to run: a type-erased `&dyn Fn(usize) + Sync` that outlives the call (see `run`).
-#[derive(Clone, Copy)]
-struct Job(*const (dyn Fn(usize) + Sync + 'static));
-
-// SAFETY: the pointee is `Sync`, and `run` keeps it alive until every helper is done with it.
-unsafe impl Send for Job {}
-
-struct Slot {
-    state: AtomicUsize,
-    job: Mutex<Option<(Job, usize)>>,
-    thread: OnceLock<Thread>,
-}
-
-impl Slot {
-    fn work(&self) {
-        loop {
-            let start = Instant::now();
-            let mut spins = 0u32;
-            while self.state.load(Ordering::Acquire) != POSTED {
-                spins = spins.wrapping_add(1);
-                if !spins.is_multiple_of(64) || start.elapsed() < SPIN {
-                    std::hint::spin_loop();
-                } else {
-                    // A park token left by `run` makes this return at once: no wake-up is lost.
-                    std::thread::park();
-                }
-            }
-            let Some((job, part)) = self.job.lock().map_or(None, |mut j| j.take()) else {
-                self.state.store(PANICKED, Ordering::Release);
-                continue;
-            };
-            // SAFETY: `run` posted this job and waits for DONE before its borrow ends.
-            let ok = catch_unwind(AssertUnwindSafe(|| unsafe { (*job.0)(part) })).is_ok();
-            self.state
-                .store(if ok { DONE } else { PANICKED }, Ordering::Release);
-        }
-    }
-}
-
-fn helpers() -> &'static Mutex<Vec<Arc<Slot>>> {
-    static HELPERS: OnceLock<Mutex<Vec<Arc<Slot>>>> = OnceLock::new();
-    HELPERS.get_or_init(|| Mutex::new(Vec::new()))
+/// The helpers: a [`Team`], grown when a job has more parts than it has threads.
+fn helpers() -> &'static Mutex<Option<Team>> {
+    static HELPERS: OnceLock<Mutex<Option<Team>>> = OnceLock::new();
+    HELPERS.get_or_init(|| Mutex::new(None))
 }
 
 /// Runs `f(0)`, …, `f(parts - 1)`, part 0 on the calling thread and the others on helpers, and
@@ -72,65 +26,25 @@ pub(crate) fn run(parts: usize, f: &(dyn Fn(usize) + Sync)) {
     if parts <= 1 {
         return serial();
     }
-    let Ok(mut slots) = helpers().try_lock() else {
+    let Ok(mut team) = helpers().try_lock() else {
         return serial();
     };
-    while slots.len() < parts - 1 {
-        let slot = Arc::new(Slot {
-            state: AtomicUsize::new(IDLE),
-            job: Mutex::new(None),
-            thread: OnceLock::new(),
-        });
-        let worker = Arc::clone(&slot);
-        let Ok(handle) = std::thread::Builder::new()
-            .name("veer-gemm".into())
-            .spawn(move || worker.work())
-        else {
-            drop(slots);
-            return serial();
-        };
-        let _ = slot.thread.set(handle.thread().clone());
-        slots.push(slot);
+    if team.as_ref().is_none_or(|t| t.threads() < parts) {
+        // the old team's workers end before the new one's start
+        *team = None;
+        match Team::with_spin(parts, SPIN) {
+            Ok(t) => *team = Some(t),
+            Err(_) => return serial(),
+        }
     }
-    // SAFETY: only the lifetime is erased; this function does not return before every helper
-    // has finished with `f` (each slot is waited for below, panics included).
-    let job = Job(unsafe {
-        std::mem::transmute::<&(dyn Fn(usize) + Sync), &'static (dyn Fn(usize) + Sync)>(f)
+    let Some(team) = team.as_mut() else {
+        return serial();
+    };
+    team.run(&|i| {
+        if i < parts {
+            f(i);
+        }
     });
-    for (i, slot) in slots.iter().take(parts - 1).enumerate() {
-        if let Ok(mut j) = slot.job.lock() {
-            *j = Some((job, i + 1));
-        }
-        slot.state.store(POSTED, Ordering::Release);
-        if let Some(t) = slot.thread.get() {
-            t.unpark();
-        }
-    }
-    let mine = catch_unwind(AssertUnwindSafe(|| f(0)));
-    let mut helper_panicked = false;
-    for slot in slots.iter().take(parts - 1) {
-        let mut spins = 0u32;
-        let state = loop {
-            match slot.state.load(Ordering::Acquire) {
-                POSTED => {
-                    spins = spins.wrapping_add(1);
-                    if spins.is_multiple_of(1024) {
-                        std::thread::yield_now();
-                    } else {
-                        std::hint::spin_loop();
-                    }
-                }
-                s => break s,
-            }
-        };
-        helper_panicked |= state == PANICKED;
-        slot.state.store(IDLE, Ordering::Release);
-    }
-    drop(slots);
-    if let Err(p) = mine {
-        std::panic::resume_unwind(p);
-    }
-    assert!(!helper_panicked, "a part of a parallel product panicked");
 }
 
 fn take<T>(m: &Mutex<Option<T>>) -> Option<T> {
@@ -177,7 +91,8 @@ where
 
 #[cfg(test)]
 mod tests {
-    use std::sync::atomic::AtomicU64;
+    use std::panic::catch_unwind;
+    use std::sync::atomic::{AtomicU64, Ordering};
 
     use super::*;
 

@@ -161,9 +161,13 @@ pub type Teacher<'a, E> = dyn FnMut(&mut E, &[f32], &mut [f32]) -> Result<()> + 
 /// The file of the demonstrations in a checkpoint.
 const DEMOS_BIN: &str = "demos.bin";
 
+/// The file of a checkpoint (or saved model) that holds the trainer's state; a folder with it
+/// is a checkpoint.
+pub const TRAINER_JSON: &str = "trainer.json";
+
 /// The files a checkpoint's trainer writes at its top level (extras may not take these names).
 const TRAINER_FILES: [&str; 5] = [
-    "trainer.json",
+    TRAINER_JSON,
     "replay.bin",
     DEMOS_BIN,
     "agent",
@@ -313,7 +317,7 @@ impl OffPolicyTrainer {
             has_buffer: with_buffer,
             has_demos: demos.is_some(),
         };
-        write_json(&tmp.join("trainer.json"), &file)?;
+        write_json(&tmp.join(TRAINER_JSON), &file)?;
         for (name, bytes) in extras {
             if name.is_empty() || name.contains(['/', '\\']) || TRAINER_FILES.contains(name) {
                 return Err(Error::InvalidConfig {
@@ -349,7 +353,7 @@ impl OffPolicyTrainer {
     pub fn load_checkpoint(agent: &mut dyn OffPolicyAgent, dir: &Path) -> Result<Self> {
         verify_manifest(dir)?;
         agent.load_model(&dir.join("agent"))?;
-        let file: TrainerFile = read_json(&dir.join("trainer.json"))?;
+        let file: TrainerFile = read_json(&dir.join(TRAINER_JSON))?;
         let buffer = if file.has_buffer {
             let b = ReplayBuffer::load(dir.join("replay.bin"))?;
             if b.capacity() != file.config.buffer_size {
@@ -385,7 +389,7 @@ impl OffPolicyTrainer {
         let (c, s) = (&self.config, &self.state);
         let bad = |reason: String| {
             Err(Error::BadCheckpoint {
-                path: dir.join("trainer.json"),
+                path: dir.join(TRAINER_JSON),
                 reason,
             })
         };
@@ -454,7 +458,7 @@ impl OffPolicyTrainer {
         act_dim: usize,
     ) -> Result<Self> {
         verify_manifest(dir)?;
-        let file: TrainerFile = read_json(&dir.join("trainer.json"))?;
+        let file: TrainerFile = read_json(&dir.join(TRAINER_JSON))?;
         if file.has_buffer {
             return Self::load_checkpoint(agent, dir);
         }
@@ -556,7 +560,7 @@ impl OffPolicyTrainer {
             .map_err(Error::environment)?;
         if act_dim == 0 || !self.state.episode_actions.len().is_multiple_of(act_dim) {
             return Err(Error::BadCheckpoint {
-                path: "trainer.json".into(),
+                path: TRAINER_JSON.into(),
                 reason: "episode actions do not match the action space".into(),
             });
         }
@@ -564,7 +568,7 @@ impl OffPolicyTrainer {
             let s = env.step(a).map_err(Error::environment)?;
             if s.done() {
                 return Err(Error::BadCheckpoint {
-                    path: "trainer.json".into(),
+                    path: TRAINER_JSON.into(),
                     reason: "replayed episode ended early: environment not deterministic".into(),
                 });
             }

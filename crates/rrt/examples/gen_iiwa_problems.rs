@@ -21,7 +21,16 @@ const SEED: u64 = 2026;
 const COUNT: usize = 24;
 const RADIUS_M: f64 = 0.1;
 
+const USAGE: &str = "usage: gen_iiwa_problems
+
+Writes the iiwa benchmark problem set (24 problems, seed 2026) to tests/data/iiwa_problems.json
+of the veer-rrt crate, replacing the file. Takes no options.";
+
 fn main() {
+    if std::env::args().len() > 1 {
+        println!("{USAGE}");
+        return;
+    }
     let robot = Robot::kuka_iiwa();
     let lower = robot.lower_limits();
     let upper = robot.upper_limits();

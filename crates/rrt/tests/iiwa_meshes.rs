@@ -36,7 +36,7 @@ impl StateValidityChecker for Validity {
 fn checker(geometry: ModelGeometry) -> ArmChecker {
     let config = CheckerConfig {
         model: ModelOptions {
-            geometry,
+            geometry: Some(geometry),
             ..ModelOptions::default()
         },
         ..CheckerConfig::default()

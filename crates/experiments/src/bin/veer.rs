@@ -256,7 +256,9 @@ fn run(cli: Cli) -> Result<()> {
                 },
             )?;
             print_summary(&s)?;
-            out!("report     {}", s.run_dir.join("report.md").display());
+            if veer_experiments::report::report_run(&s.run_dir).is_some() {
+                out!("report     {}", s.run_dir.join("report.md").display());
+            }
         }
         Command::Eval {
             run,

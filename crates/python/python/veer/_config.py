@@ -18,14 +18,17 @@ def resolve_config(
     config_file: Optional[PathLike] = None,
     guidance: Optional[str] = None,
     observation: Optional[str] = None,
+    geometry: Optional[str] = None,
 ) -> dict:
     """Returns the full scenario (every ``ArmEnvConfig`` field) as a dict.
 
     Starts from the paper's preset, then applies ``config_file`` (TOML or JSON), then ``config``
     (a dict of the same fields; nested tables are merged field by field), then the shortcuts
     ``guidance`` (``"none"``, ``"rrt"``, ``"space_time"``, ``"replan"``, ``"residual"``) and
-    ``observation`` (``"paper"`` or ``"extended"``). Raises ``ValueError`` naming the field for
-    an unknown field or a value out of range.
+    ``observation`` (``"paper"`` or ``"extended"``) and ``geometry`` (``"fitted"``,
+    ``"primitives"`` or ``"hulls"``; unset, the robot's own: fitted for the built-in iiwa, the
+    URDF's shapes for a file). The result names the geometry. Raises ``ValueError`` naming the
+    field for an unknown field or a value out of range.
     """
     overrides = dict(config or {})
     _check_finite(overrides, "")
@@ -33,6 +36,8 @@ def resolve_config(
         overrides.setdefault("guidance", {})["mode"] = str(guidance)
     if observation is not None:
         overrides["observation"] = str(observation)
+    if geometry is not None:
+        overrides["geometry"] = str(geometry)
     path = None if config_file is None else os.fspath(config_file)
     return json.loads(_veer.resolve_config(path, json.dumps(overrides, allow_nan=False)))
 

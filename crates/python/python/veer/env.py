@@ -24,7 +24,7 @@ class KukaDynamicObstaclesEnv(gym.Env):
     the distances, ``success``/``is_success`` and ``collision``.
 
     The scenario is the paper's preset changed by ``config_file`` (TOML or JSON), then by
-    ``config`` (a dict of ``ArmEnvConfig`` fields), then by ``guidance`` and ``observation``; see
+    ``config`` (a dict of ``ArmEnvConfig`` fields), then by ``guidance``, ``observation`` and ``geometry``; see
     :func:`veer.resolve_config`. A bad field or action raises ``ValueError``.
     """
 
@@ -37,6 +37,7 @@ class KukaDynamicObstaclesEnv(gym.Env):
         config_file: Optional[PathLike] = None,
         guidance: Optional[str] = None,
         observation: Optional[str] = None,
+        geometry: Optional[str] = None,
         render_mode: Optional[str] = None,
         render_width: int = 480,
         render_height: int = 360,
@@ -44,7 +45,7 @@ class KukaDynamicObstaclesEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.config = resolve_config(
-            config, config_file=config_file, guidance=guidance, observation=observation
+            config, config_file=config_file, guidance=guidance, observation=observation, geometry=geometry
         )
         self._env = _veer.Env(json.dumps(self.config))
         obs_lo, obs_hi, act_lo, act_hi = self._env.bounds()

@@ -21,7 +21,7 @@ class VeerVecEnv(VecEnv):
     ``s + i`` at the next ``reset()``.
 
     Build it like :class:`veer.KukaDynamicObstaclesEnv` (``config``, ``config_file``,
-    ``guidance``, ``observation``), plus ``num_envs`` and ``threads`` (0: every core).
+    ``guidance``, ``observation``, ``geometry``), plus ``num_envs`` and ``threads`` (0: every core).
     """
 
     def __init__(
@@ -32,10 +32,11 @@ class VeerVecEnv(VecEnv):
         config_file: Optional[PathLike] = None,
         guidance: Optional[str] = None,
         observation: Optional[str] = None,
+        geometry: Optional[str] = None,
         threads: int = 0,
     ):
         self.config = resolve_config(
-            config, config_file=config_file, guidance=guidance, observation=observation
+            config, config_file=config_file, guidance=guidance, observation=observation, geometry=geometry
         )
         self._core = BatchCore(self.config, num_envs, threads, same_step=True)
         one = KukaDynamicObstaclesEnv(self.config)

@@ -78,6 +78,7 @@ class KukaDynamicObstaclesVectorEnv(gym.vector.VectorEnv):
         config_file: Optional[PathLike] = None,
         guidance: Optional[str] = None,
         observation: Optional[str] = None,
+        geometry: Optional[str] = None,
         threads: int = 0,
         autoreset_mode: Union[str, AutoresetMode] = AutoresetMode.NEXT_STEP,
         render_mode: Optional[str] = None,
@@ -88,7 +89,7 @@ class KukaDynamicObstaclesVectorEnv(gym.vector.VectorEnv):
         if mode == AutoresetMode.DISABLED:
             raise ValueError("autoreset_mode must be NEXT_STEP or SAME_STEP")
         self.config = resolve_config(
-            config, config_file=config_file, guidance=guidance, observation=observation
+            config, config_file=config_file, guidance=guidance, observation=observation, geometry=geometry
         )
         self._core = BatchCore(self.config, num_envs, threads, mode == AutoresetMode.SAME_STEP)
         self.num_envs = self._core.num_envs

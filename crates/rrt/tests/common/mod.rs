@@ -298,7 +298,7 @@ impl ArmValidity {
                 max_certified_states: max_states,
                 // the geometry the independent check (IiwaChecker) reimplements
                 model: veer_collision::ModelOptions {
-                    geometry: veer_collision::ModelGeometry::Primitives,
+                    geometry: Some(veer_collision::ModelGeometry::Primitives),
                     ..veer_collision::ModelOptions::default()
                 },
                 ..veer_collision::CheckerConfig::default()

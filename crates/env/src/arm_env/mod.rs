@@ -1,21 +1,25 @@
-//! [`ArmEnv`]: the paper's scene behind a Gymnasium-style step API.
+//! [`ArmEnv`]: the paper's scene behind a Gymnasium-style step API. The episode's guidance
+//! (planning, re-planning, the reference's targets, tracking) is in `guide`, the checks
+//! [`ArmEnv::new`] makes of a scenario in `feasibility`.
+
+mod feasibility;
+mod guide;
+
+use feasibility::{check_reach, check_start};
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
-use veer_collision::{BackAndForth, ObstacleMotion, RobotCollisionModel, Sphere};
-use veer_kinematics::{IkConfig, KinematicsError, Robot};
+use veer_collision::{BackAndForth, ModelOptions, ObstacleMotion, RobotCollisionModel, Sphere};
+use veer_kinematics::Robot;
 use veer_rl::{BoxSpace, Environment, InfoMap, Step};
 use veer_rrt::JointSpace;
 
-use crate::config::{
-    ArmEnvConfig, GuidanceMode, ObservationMode, ObstacleConfig, PlanObstacles, PositionShaping,
-    ReferenceKind, ReferenceTarget, RobotSource,
-};
+use crate::config::{ArmEnvConfig, GuidanceMode, ObservationMode, PositionShaping, RobotSource};
 use crate::error::{EnvError, Result};
-use crate::guidance::{Planning, Reference, swept_spheres};
+use crate::guidance::Reference;
 use crate::reward::{
     RewardTerms, direction_reward, obstacle_reward, position_reward, posture_reward,
     smoothness_reward,
@@ -28,12 +32,6 @@ const STREAM_EXPLORATION: u64 = 3;
 const STREAM_PLANNER: u64 = 4;
 const STREAM_EPISODES: u64 = 5;
 
-/// Seed of the reachability check's own IK restarts in [`ArmEnv::new`] (its generator is local:
-/// the env's streams are untouched).
-const REACH_CHECK_SEED: u64 = 0x7265_6163_6863_6b31;
-/// Spacing of the positions at which a sphere with a random phase is checked along its segment
-/// against the start configuration, m.
-const SWEEP_CHECK_STEP_M: f64 = 1e-3;
 /// Most joints of a robot in residual mode (the tracker's command is a stack array).
 const MAX_RESIDUAL_DOF: usize = 16;
 
@@ -214,7 +212,10 @@ impl ArmEnv {
                 ),
             });
         }
-        let model = RobotCollisionModel::from_robot(&robot)?;
+        let model = RobotCollisionModel::from_robot_with(
+            &robot,
+            &ModelOptions::with_geometry(config.resolved_geometry()),
+        )?;
         check_start(&config, &robot, &model)?;
         check_reach(&config, &robot, ee_link)?;
         let lower = robot.lower_limits();
@@ -380,90 +381,6 @@ impl ArmEnv {
         &self.motions
     }
 
-    fn planning(&self) -> Planning<'_> {
-        Planning {
-            robot: &self.robot,
-            model: &self.model,
-            space: &self.space,
-            ee_link: self.ee_link,
-            threshold_m: self.config.collision_margin_m + self.config.guidance.clearance_m,
-            config: &self.config.guidance,
-            rates: &self.rates,
-        }
-    }
-
-    fn swept(&self) -> Vec<Sphere> {
-        let mut s = Vec::new();
-        for (r, m) in &self.motions {
-            swept_spheres(*r, m, &mut s);
-        }
-        s
-    }
-
-    fn snapshot(&self, t_s: f64) -> Vec<Sphere> {
-        self.motions
-            .iter()
-            .map(|(r, m)| Sphere::new(m.position_at(t_s), *r))
-            .collect()
-    }
-
-    /// Computes (and keeps) a collision-free IK goal configuration for the target, against the
-    /// obstacles' swept segments when possible, else their positions at reset.
-    pub fn ik_goal(&mut self) -> Result<Vec<f64>> {
-        if let Some(g) = &self.goal_q {
-            return Ok(g.clone());
-        }
-        let swept = self.swept();
-        let snap = self.snapshot(0.0);
-        let mut rng = self.rng_plan.clone();
-        let planning = self.planning();
-        let goal = planning
-            .goal_configuration(&self.target, &self.q, &[&swept], &mut rng)
-            .or_else(|_| planning.goal_configuration(&self.target, &self.q, &[&snap], &mut rng))?;
-        self.rng_plan = rng;
-        self.goal_q = Some(goal.clone());
-        Ok(goal)
-    }
-
-    fn plan(&mut self) -> Result<Reference> {
-        let mode = self.config.guidance.mode;
-        let kind = match mode {
-            GuidanceMode::SpaceTime => ReferenceKind::SpaceTime,
-            GuidanceMode::Residual => self.config.guidance.residual_reference,
-            _ => ReferenceKind::Rrt,
-        };
-        let plan_obstacles = if mode == GuidanceMode::Replan {
-            PlanObstacles::Snapshot
-        } else {
-            self.config.guidance.plan_obstacles
-        };
-        let goal = self.ik_goal()?;
-        let mut rng = self.rng_plan.clone();
-        let planning = self.planning();
-        let trajectory = match kind {
-            ReferenceKind::Rrt => {
-                let spheres = match plan_obstacles {
-                    PlanObstacles::Swept => self.swept(),
-                    PlanObstacles::Snapshot => self.snapshot(0.0),
-                };
-                planning.plan_joint(&self.q, &goal, &spheres, 0.0, &mut rng)?
-            }
-            ReferenceKind::SpaceTime => {
-                planning.plan_spacetime(&self.q, 0.0, &goal, &self.motions, &mut rng)?
-            }
-        };
-        let reference = Reference::sample(
-            &trajectory,
-            &self.space,
-            &self.robot,
-            self.ee_link,
-            self.config.dt_s,
-            self.config.max_steps,
-        )?;
-        self.rng_plan = rng;
-        Ok(reference)
-    }
-
     /// Starts an episode. `Some(seed)` reseeds every random stream (obstacle phase, eq. 3 noise,
     /// eq. 10 noise, planner); `None` draws the next seed from the current streams.
     pub fn reset_episode(&mut self, seed: Option<u64>) -> Result<&[f32]> {
@@ -547,82 +464,6 @@ impl ArmEnv {
         let t = self.time_s();
         for (s, (r, m)) in self.spheres.iter_mut().zip(&self.motions) {
             *s = Sphere::new(m.position_at(t), *r);
-        }
-    }
-
-    fn current_target(&self, k: usize) -> Vector3<f64> {
-        if self.config.guidance.reference_target == ReferenceTarget::Waypoint {
-            return self
-                .waypoints
-                .get(self.waypoint)
-                .copied()
-                .unwrap_or(self.target);
-        }
-        match &self.reference {
-            Some(r) if k < r.end_step() => r.ee_at(k),
-            _ => self.target,
-        }
-    }
-
-    /// `Waypoint` guidance: the reference's end-effector path thinned to the spacing, without
-    /// its start, ending at the target (as `paper_env.py` builds them).
-    fn set_waypoints(&mut self) {
-        self.waypoints.clear();
-        self.waypoint = 0;
-        let g = &self.config.guidance;
-        if g.reference_target != ReferenceTarget::Waypoint {
-            return;
-        }
-        if let Some(r) = &self.reference {
-            let path = r.ee_path_m();
-            let mut last = path.first().copied().unwrap_or(self.ee);
-            for p in path.iter().skip(1) {
-                if (p - last).norm() >= g.waypoint_spacing_m {
-                    self.waypoints.push(*p);
-                    last = *p;
-                }
-            }
-            match self.waypoints.last_mut() {
-                Some(w) if (*w - self.target).norm() < 0.5 * g.waypoint_spacing_m => {
-                    *w = self.target
-                }
-                _ => self.waypoints.push(self.target),
-            }
-        } else {
-            self.waypoints.push(self.target);
-        }
-    }
-
-    /// `Waypoint` guidance: moves on past every waypoint the end effector is within tolerance of.
-    fn advance_waypoint(&mut self) {
-        let tol = self.config.guidance.waypoint_tolerance_m;
-        while self.waypoint + 1 < self.waypoints.len()
-            && (self.waypoints[self.waypoint] - self.ee).norm() <= tol
-        {
-            self.waypoint += 1;
-        }
-    }
-
-    /// The tracking controller's joint velocity towards the reference's next step, rad/s
-    /// (feed-forward plus proportional feedback, limited to the agent's full speed).
-    pub fn tracking_velocity(&self, out: &mut [f64]) {
-        self.tracking_velocity_between(self.k, self.k + 1, out);
-    }
-
-    /// Like [`ArmEnv::tracking_velocity`], towards the reference's steps `now` and `next`
-    /// instead of the current and next ones (`now == next` holds the reference's pose at `now`).
-    pub fn tracking_velocity_between(&self, now: usize, next: usize, out: &mut [f64]) {
-        let Some(r) = &self.reference else {
-            out.fill(0.0);
-            return;
-        };
-        let dt = self.config.dt_s;
-        let vmax = self.config.action.scale * self.config.action.radps_per_unit;
-        let gain = self.config.guidance.tracking_gain_per_s;
-        let (now, next) = (r.q_at(now), r.q_at(next));
-        for (i, o) in out.iter_mut().enumerate() {
-            let ff = (next[i] - now[i]) / dt;
-            *o = (ff + gain * (now[i] - self.q[i])).clamp(-vmax, vmax);
         }
     }
 
@@ -776,210 +617,6 @@ impl ArmEnv {
         self.write_obs();
         Ok((reward, terminated, truncated))
     }
-
-    /// Replan mode: when the reference over the look-ahead collides with the moving obstacles,
-    /// plan again in space-time from the current state.
-    fn maybe_replan(&mut self) {
-        let Some(reference) = &self.reference else {
-            return;
-        };
-        if self.summary.replans >= self.config.guidance.replan_max || self.k >= reference.end_step()
-        {
-            return;
-        }
-        let dt = self.config.dt_s;
-        let steps = (self.config.guidance.replan_lookahead_s / dt).ceil() as usize;
-        let threshold = self.config.collision_margin_m;
-        let mut blocked = false;
-        let mut spheres = self.spheres.clone();
-        let mut poses = self.poses.clone();
-        for j in self.k..=(self.k + steps).min(reference.end_step()) {
-            let t = j as f64 * dt;
-            for (s, (r, m)) in spheres.iter_mut().zip(&self.motions) {
-                *s = Sphere::new(m.position_at(t), *r);
-            }
-            self.robot.fk_unchecked(reference.q_at(j), &mut poses);
-            if self.model.min_signed_distance_unchecked(&poses, &spheres) < threshold {
-                blocked = true;
-                break;
-            }
-        }
-        if !blocked {
-            return;
-        }
-        self.summary.replans += 1;
-        let Some(goal) = self.goal_q.clone() else {
-            return;
-        };
-        let mut rng = self.rng_plan.clone();
-        let t0 = self.time_s();
-        let planned = self
-            .planning()
-            .plan_spacetime(&self.q, t0, &goal, &self.motions, &mut rng)
-            .and_then(|traj| {
-                Reference::sample(
-                    &traj,
-                    &self.space,
-                    &self.robot,
-                    self.ee_link,
-                    dt,
-                    self.config.max_steps,
-                )
-            });
-        self.rng_plan = rng;
-        if let Ok(r) = planned {
-            self.reference = Some(r);
-        }
-    }
-}
-
-/// The obstacle's motion in an episode without a random phase (as `reset_episode` builds it
-/// when the common phase is 0).
-fn motion(o: &ObstacleConfig) -> BackAndForth {
-    BackAndForth {
-        start_m: Point3::from(o.start_m),
-        end_m: Point3::from(o.end_m),
-        speed_mps: o.speed_mps,
-        phase: o.phase.rem_euclid(1.0),
-    }
-}
-
-/// When the arm at `poses` is `blocked` by obstacle `o` at `t = 0` in every episode, the
-/// arm-to-sphere signed distance (with a random phase, the largest over the sphere's possible
-/// positions); `None` when some episode starts clear. `blocked` must hold for every distance
-/// below one it holds for.
-///
-/// Without a random phase (or on a degenerate segment) the sphere is at one place at every
-/// reset. With one, it can be anywhere on its segment; the distance is 1-Lipschitz in the
-/// sphere's centre, so positions `h` apart that are blocked even `h / 2` farther away prove the
-/// whole segment blocked.
-fn blocked_every_episode(
-    model: &RobotCollisionModel,
-    poses: &[Isometry3<f64>],
-    o: &ObstacleConfig,
-    randomize_phase: bool,
-    blocked: impl Fn(f64) -> bool,
-) -> Option<f64> {
-    let m = motion(o);
-    let len = (m.end_m - m.start_m).norm();
-    let distance =
-        |c: Point3<f64>| model.min_signed_distance_unchecked(poses, &[Sphere::new(c, o.radius_m)]);
-    if !randomize_phase || len == 0.0 {
-        let d = distance(m.position_at(0.0));
-        return blocked(d).then_some(d);
-    }
-    let n = (len / SWEEP_CHECK_STEP_M).ceil().max(1.0) as usize;
-    let half = 0.5 * len / n as f64;
-    let mut largest = f64::NEG_INFINITY;
-    for i in 0..=n {
-        let d = distance(m.start_m + (m.end_m - m.start_m) * (i as f64 / n as f64));
-        if !blocked(d + half) {
-            return None;
-        }
-        largest = largest.max(d);
-    }
-    Some(largest)
-}
-
-/// [`ArmEnv::new`]'s check of the start configuration against the obstacles.
-fn check_start(config: &ArmEnvConfig, robot: &Robot, model: &RobotCollisionModel) -> Result<()> {
-    let mut poses = vec![Isometry3::identity(); robot.num_links()];
-    robot.fk_unchecked(&config.start_q_rad, &mut poses);
-    let margin = config.collision_margin_m;
-    let randomize = config.randomize_phase;
-    for (i, o) in config.obstacles.iter().enumerate() {
-        // The step's rule (eq. 11).
-        if let Some(d) = blocked_every_episode(model, &poses, o, randomize, |d| d < margin) {
-            return Err(EnvError::StartInCollision {
-                obstacle: i,
-                distance_m: d,
-                margin_m: margin,
-            });
-        }
-    }
-    let g = &config.guidance;
-    if g.mode == GuidanceMode::None {
-        return Ok(());
-    }
-    // The planner's validity rule (`Planning::valid`), against what `ArmEnv::plan` avoids.
-    let threshold = margin + g.clearance_m;
-    let kind = match g.mode {
-        GuidanceMode::SpaceTime => ReferenceKind::SpaceTime,
-        GuidanceMode::Residual => g.residual_reference,
-        _ => ReferenceKind::Rrt,
-    };
-    let swept = kind == ReferenceKind::Rrt
-        && g.mode != GuidanceMode::Replan
-        && g.plan_obstacles == PlanObstacles::Swept;
-    if swept {
-        let mut spheres = Vec::new();
-        for o in &config.obstacles {
-            swept_spheres(o.radius_m, &motion(o), &mut spheres);
-        }
-        let d = model.min_signed_distance_unchecked(&poses, &spheres);
-        if d <= threshold {
-            return Err(EnvError::PlanStartBlocked {
-                what: "the swept obstacle segments".into(),
-                distance_m: d,
-                threshold_m: threshold,
-            });
-        }
-        return Ok(());
-    }
-    for (i, o) in config.obstacles.iter().enumerate() {
-        if let Some(d) = blocked_every_episode(model, &poses, o, randomize, |d| d <= threshold) {
-            return Err(EnvError::PlanStartBlocked {
-                what: format!("obstacles[{i}] at t = 0"),
-                distance_m: d,
-                threshold_m: threshold,
-            });
-        }
-    }
-    Ok(())
-}
-
-/// [`ArmEnv::new`]'s check that the (fixed) target is within reach: IK from the start, then
-/// from random configurations, as `Planning::goal_configuration` tries, but kinematic only and
-/// on a generator of its own.
-fn check_reach(config: &ArmEnvConfig, robot: &Robot, ee_link: usize) -> Result<()> {
-    let g = &config.guidance;
-    let (field, required_m) = if g.mode == GuidanceMode::None {
-        ("success_radius_m", config.success_radius_m)
-    } else {
-        ("guidance.ik.tolerance_m", g.ik.tolerance_m)
-    };
-    let ik = IkConfig {
-        tolerance_m: required_m,
-        ..g.ik.clone()
-    };
-    let target = Point3::from(config.target_m);
-    let mut rng = ChaCha8Rng::seed_from_u64(REACH_CHECK_SEED);
-    let mut init = config.start_q_rad.clone();
-    let (mut best_error_m, mut attempts) = (f64::INFINITY, 0);
-    for attempt in 0..g.ik_attempts.max(1) {
-        if attempt > 0 {
-            init = robot.sample_q(&mut rng);
-        }
-        match robot.ik_position(ee_link, &target, &init, &ik, &mut rng) {
-            Ok(_) => return Ok(()),
-            Err(KinematicsError::IkNotConverged {
-                best_error_m: e,
-                attempts: a,
-                ..
-            }) => {
-                best_error_m = best_error_m.min(e);
-                attempts += a;
-            }
-            Err(e) => return Err(e.into()),
-        }
-    }
-    Err(EnvError::TargetUnreachable {
-        target_m: config.target_m,
-        best_error_m,
-        required_m,
-        field,
-        attempts,
-    })
 }
 
 fn obs_space_dim(dof: usize, n_obs: usize, mode: ObservationMode) -> usize {

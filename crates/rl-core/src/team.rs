@@ -1,4 +1,6 @@
-//! A team of threads for short jobs split in parts, the caller's thread doing part 0.
+//! [`Team`]: threads for short jobs split in parts, the caller's thread doing part 0. The
+//! vectorised environment steps its copies on one, and the networks' large matrix products
+//! are split over another ([`crate::join`]).
 //!
 //! A batch step of 64 copies takes tens of microseconds, and waking a thread pool for it
 //! (rayon's `install`: the job queued, a worker woken, the caller woken when it ends) costs
@@ -15,16 +17,25 @@ use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-/// How long a worker spins for the next job before it parks.
-const SPIN: Duration = Duration::from_micros(200);
+/// How long a worker of [`Team::new`] spins for the next job before it parks.
+pub const DEFAULT_SPIN: Duration = Duration::from_micros(200);
 
 /// A job: part `i` of it is `f(i)`.
 type Job<'a> = dyn Fn(usize) + Sync + 'a;
 
-/// `threads - 1` worker threads and the caller's.
-pub(crate) struct Team {
+/// `threads - 1` worker threads and the caller's: [`Team::run`] runs part `i` of a job on
+/// thread `i`, part 0 on the caller, and returns when every part has.
+pub struct Team {
     shared: Arc<Shared>,
     workers: Vec<JoinHandle<()>>,
+}
+
+impl std::fmt::Debug for Team {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Team")
+            .field("threads", &self.threads())
+            .finish()
+    }
 }
 
 struct Shared {
@@ -34,6 +45,8 @@ struct Shared {
     finished: AtomicUsize,
     panicked: AtomicBool,
     stop: AtomicBool,
+    /// How long an idle worker spins before it parks.
+    spin: Duration,
     /// The current job, written by the caller only while no worker runs one.
     job: UnsafeCell<Option<*const Job<'static>>>,
 }
@@ -46,20 +59,27 @@ unsafe impl Sync for Shared {}
 unsafe impl Send for Shared {}
 
 impl Team {
-    /// A team of `threads` (at least 1; the caller's thread is one of them).
-    pub(crate) fn new(threads: usize) -> std::io::Result<Team> {
+    /// A team of `threads` (at least 1; the caller's thread is one of them) whose workers spin
+    /// [`DEFAULT_SPIN`] for the next job.
+    pub fn new(threads: usize) -> std::io::Result<Team> {
+        Team::with_spin(threads, DEFAULT_SPIN)
+    }
+
+    /// A team of `threads` whose idle workers spin for `spin` before they park.
+    pub fn with_spin(threads: usize, spin: Duration) -> std::io::Result<Team> {
         let shared = Arc::new(Shared {
             generation: AtomicU64::new(0),
             finished: AtomicUsize::new(0),
             panicked: AtomicBool::new(false),
             stop: AtomicBool::new(false),
+            spin,
             job: UnsafeCell::new(None),
         });
         let workers = (1..threads.max(1))
             .map(|i| {
                 let shared = Arc::clone(&shared);
                 std::thread::Builder::new()
-                    .name(format!("veer-batch-{i}"))
+                    .name(format!("veer-team-{i}"))
                     .spawn(move || worker(&shared, i))
             })
             .collect::<std::io::Result<Vec<_>>>()?;
@@ -67,13 +87,14 @@ impl Team {
     }
 
     /// Threads, the caller's included.
-    pub(crate) fn threads(&self) -> usize {
+    pub fn threads(&self) -> usize {
         self.workers.len() + 1
     }
 
     /// Runs `f(0)` on this thread and `f(1)` .. `f(threads - 1)` on the workers, and returns
-    /// when all have. A part that panics panics here.
-    pub(crate) fn run(&mut self, f: &Job<'_>) {
+    /// when all have. A part that panics panics here, after every part has ended; the team
+    /// goes on working.
+    pub fn run(&mut self, f: &Job<'_>) {
         if self.workers.is_empty() {
             f(0);
             return;
@@ -91,11 +112,14 @@ impl Team {
             w.thread().unpark();
         }
         let wait = Wait(s, self.workers.len());
-        f(0);
+        let mine = catch_unwind(AssertUnwindSafe(|| f(0)));
         drop(wait);
-        if s.panicked.swap(false, Ordering::Relaxed) {
-            panic!("a batch worker thread panicked");
+        // Cleared whatever happened to part 0, so that the next job starts clean.
+        let theirs = s.panicked.swap(false, Ordering::Relaxed);
+        if let Err(p) = mine {
+            std::panic::resume_unwind(p);
         }
+        assert!(!theirs, "a part of the job panicked on a worker thread");
     }
 }
 
@@ -108,7 +132,7 @@ impl Drop for Wait<'_> {
         let mut k = 0u32;
         while self.0.finished.load(Ordering::Acquire) < self.1 {
             k = k.wrapping_add(1);
-            if k.is_multiple_of(256) && start.elapsed() > SPIN {
+            if k.is_multiple_of(256) && start.elapsed() > self.0.spin {
                 std::thread::yield_now();
             } else {
                 std::hint::spin_loop();
@@ -140,7 +164,7 @@ fn worker(s: &Shared, part: usize) {
                 break;
             }
             k = k.wrapping_add(1);
-            if k.is_multiple_of(256) && start.elapsed() > SPIN {
+            if k.is_multiple_of(256) && start.elapsed() > s.spin {
                 // `unpark` before `park` makes it return at once: no job is missed
                 std::thread::park();
             } else {
@@ -190,6 +214,24 @@ mod tests {
         team.run(&|_| {
             ran.fetch_add(1, Ordering::Relaxed);
         });
+        assert_eq!(ran.load(Ordering::Relaxed), 2);
+    }
+
+    #[test]
+    fn when_the_caller_and_a_worker_both_panic_the_next_job_runs_clean() {
+        let mut team = Team::new(2).unwrap();
+        let r = catch_unwind(AssertUnwindSafe(|| {
+            team.run(&|i| panic!("part {i}"));
+        }));
+        assert!(r.is_err());
+        let ran = AtomicUsize::new(0);
+        // the worker's panic flag must not outlive the job it was raised in
+        let r = catch_unwind(AssertUnwindSafe(|| {
+            team.run(&|_| {
+                ran.fetch_add(1, Ordering::Relaxed);
+            })
+        }));
+        assert!(r.is_ok());
         assert_eq!(ran.load(Ordering::Relaxed), 2);
     }
 }

@@ -1,0 +1,218 @@
+//! The episode's guidance: the goal configuration, the plan at reset and the re-plans, the
+//! reward's current target on the reference, and the tracking controller.
+
+use nalgebra::Vector3;
+use veer_collision::{ObstacleMotion, Sphere};
+
+use super::ArmEnv;
+use crate::config::{PlanObstacles, ReferenceKind, ReferenceTarget};
+use crate::error::Result;
+use crate::guidance::{Planning, Reference, swept_spheres};
+
+impl ArmEnv {
+    pub(super) fn planning(&self) -> Planning<'_> {
+        Planning {
+            robot: &self.robot,
+            model: &self.model,
+            space: &self.space,
+            ee_link: self.ee_link,
+            threshold_m: self.config.collision_margin_m + self.config.guidance.clearance_m,
+            config: &self.config.guidance,
+            rates: &self.rates,
+        }
+    }
+
+    pub(super) fn swept(&self) -> Vec<Sphere> {
+        let mut s = Vec::new();
+        for (r, m) in &self.motions {
+            swept_spheres(*r, m, &mut s);
+        }
+        s
+    }
+
+    pub(super) fn snapshot(&self, t_s: f64) -> Vec<Sphere> {
+        self.motions
+            .iter()
+            .map(|(r, m)| Sphere::new(m.position_at(t_s), *r))
+            .collect()
+    }
+
+    /// Computes (and keeps) a collision-free IK goal configuration for the target, against the
+    /// obstacles' swept segments when possible, else their positions at reset.
+    pub fn ik_goal(&mut self) -> Result<Vec<f64>> {
+        if let Some(g) = &self.goal_q {
+            return Ok(g.clone());
+        }
+        let swept = self.swept();
+        let snap = self.snapshot(0.0);
+        let mut rng = self.rng_plan.clone();
+        let planning = self.planning();
+        let goal = planning
+            .goal_configuration(&self.target, &self.q, &[&swept], &mut rng)
+            .or_else(|_| planning.goal_configuration(&self.target, &self.q, &[&snap], &mut rng))?;
+        self.rng_plan = rng;
+        self.goal_q = Some(goal.clone());
+        Ok(goal)
+    }
+
+    pub(super) fn plan(&mut self) -> Result<Reference> {
+        let kind = self.config.guidance.reference_kind();
+        let plan_obstacles = self.config.guidance.joint_plan_obstacles();
+        let goal = self.ik_goal()?;
+        let mut rng = self.rng_plan.clone();
+        let planning = self.planning();
+        let trajectory = match kind {
+            ReferenceKind::Rrt => {
+                let spheres = match plan_obstacles {
+                    PlanObstacles::Swept => self.swept(),
+                    PlanObstacles::Snapshot => self.snapshot(0.0),
+                };
+                planning.plan_joint(&self.q, &goal, &spheres, 0.0, &mut rng)?
+            }
+            ReferenceKind::SpaceTime => {
+                planning.plan_spacetime(&self.q, 0.0, &goal, &self.motions, &mut rng)?
+            }
+        };
+        let reference = Reference::sample(
+            &trajectory,
+            &self.space,
+            &self.robot,
+            self.ee_link,
+            self.config.dt_s,
+            self.config.max_steps,
+        )?;
+        self.rng_plan = rng;
+        Ok(reference)
+    }
+
+    pub(super) fn current_target(&self, k: usize) -> Vector3<f64> {
+        if self.config.guidance.reference_target == ReferenceTarget::Waypoint {
+            return self
+                .waypoints
+                .get(self.waypoint)
+                .copied()
+                .unwrap_or(self.target);
+        }
+        match &self.reference {
+            Some(r) if k < r.end_step() => r.ee_at(k),
+            _ => self.target,
+        }
+    }
+
+    /// `Waypoint` guidance: the reference's end-effector path thinned to the spacing, without
+    /// its start, ending at the target (as `paper_env.py` builds them).
+    pub(super) fn set_waypoints(&mut self) {
+        self.waypoints.clear();
+        self.waypoint = 0;
+        let g = &self.config.guidance;
+        if g.reference_target != ReferenceTarget::Waypoint {
+            return;
+        }
+        if let Some(r) = &self.reference {
+            let path = r.ee_path_m();
+            let mut last = path.first().copied().unwrap_or(self.ee);
+            for p in path.iter().skip(1) {
+                if (p - last).norm() >= g.waypoint_spacing_m {
+                    self.waypoints.push(*p);
+                    last = *p;
+                }
+            }
+            match self.waypoints.last_mut() {
+                Some(w) if (*w - self.target).norm() < 0.5 * g.waypoint_spacing_m => {
+                    *w = self.target
+                }
+                _ => self.waypoints.push(self.target),
+            }
+        } else {
+            self.waypoints.push(self.target);
+        }
+    }
+
+    /// `Waypoint` guidance: moves on past every waypoint the end effector is within tolerance of.
+    pub(super) fn advance_waypoint(&mut self) {
+        let tol = self.config.guidance.waypoint_tolerance_m;
+        while self.waypoint + 1 < self.waypoints.len()
+            && (self.waypoints[self.waypoint] - self.ee).norm() <= tol
+        {
+            self.waypoint += 1;
+        }
+    }
+
+    /// The tracking controller's joint velocity towards the reference's next step, rad/s
+    /// (feed-forward plus proportional feedback, limited to the agent's full speed).
+    pub fn tracking_velocity(&self, out: &mut [f64]) {
+        self.tracking_velocity_between(self.k, self.k + 1, out);
+    }
+
+    /// Like [`ArmEnv::tracking_velocity`], towards the reference's steps `now` and `next`
+    /// instead of the current and next ones (`now == next` holds the reference's pose at `now`).
+    pub fn tracking_velocity_between(&self, now: usize, next: usize, out: &mut [f64]) {
+        let Some(r) = &self.reference else {
+            out.fill(0.0);
+            return;
+        };
+        let dt = self.config.dt_s;
+        let vmax = self.config.action.scale * self.config.action.radps_per_unit;
+        let gain = self.config.guidance.tracking_gain_per_s;
+        let (now, next) = (r.q_at(now), r.q_at(next));
+        for (i, o) in out.iter_mut().enumerate() {
+            let ff = (next[i] - now[i]) / dt;
+            *o = (ff + gain * (now[i] - self.q[i])).clamp(-vmax, vmax);
+        }
+    }
+
+    /// Replan mode: when the reference over the look-ahead collides with the moving obstacles,
+    /// plan again in space-time from the current state.
+    pub(super) fn maybe_replan(&mut self) {
+        let Some(reference) = &self.reference else {
+            return;
+        };
+        if self.summary.replans >= self.config.guidance.replan_max || self.k >= reference.end_step()
+        {
+            return;
+        }
+        let dt = self.config.dt_s;
+        let steps = (self.config.guidance.replan_lookahead_s / dt).ceil() as usize;
+        let threshold = self.config.collision_margin_m;
+        let mut blocked = false;
+        let mut spheres = self.spheres.clone();
+        let mut poses = self.poses.clone();
+        for j in self.k..=(self.k + steps).min(reference.end_step()) {
+            let t = j as f64 * dt;
+            for (s, (r, m)) in spheres.iter_mut().zip(&self.motions) {
+                *s = Sphere::new(m.position_at(t), *r);
+            }
+            self.robot.fk_unchecked(reference.q_at(j), &mut poses);
+            if self.model.min_signed_distance_unchecked(&poses, &spheres) < threshold {
+                blocked = true;
+                break;
+            }
+        }
+        if !blocked {
+            return;
+        }
+        self.summary.replans += 1;
+        let Some(goal) = self.goal_q.clone() else {
+            return;
+        };
+        let mut rng = self.rng_plan.clone();
+        let t0 = self.time_s();
+        let planned = self
+            .planning()
+            .plan_spacetime(&self.q, t0, &goal, &self.motions, &mut rng)
+            .and_then(|traj| {
+                Reference::sample(
+                    &traj,
+                    &self.space,
+                    &self.robot,
+                    self.ee_link,
+                    dt,
+                    self.config.max_steps,
+                )
+            });
+        self.rng_plan = rng;
+        if let Ok(r) = planned {
+            self.reference = Some(r);
+        }
+    }
+}
