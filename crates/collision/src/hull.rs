@@ -581,12 +581,8 @@ impl LinkHull {
             .iter()
             .map(|(p, _)| primitives_bound(prims, p))
             .collect();
-        let known: Vec<f64> = points
-            .iter()
-            .map(|(p, _)| primitives_bound(prims, p))
-            .collect();
-        let with_map = |i: usize, planes: f64, map: f64| {
-            if known[i] >= MAP_FROM_M {
+        let with_map = |planes: f64, map: f64| {
+            if planes >= MAP_FROM_M {
                 planes.max(map)
             } else {
                 planes
@@ -595,8 +591,7 @@ impl LinkHull {
         let mut bound: Vec<f64> = planes
             .iter()
             .zip(&maps)
-            .enumerate()
-            .map(|(i, (b, m))| with_map(i, *b, *m))
+            .map(|(b, m)| with_map(*b, *m))
             .collect();
         let mut chosen: Vec<(Vector3<f64>, f64)> = Vec::new();
         while chosen.len() < options.max_planes {
@@ -619,7 +614,7 @@ impl LinkHull {
             chosen.push(best);
             for (i, (q, _)) in points.iter().enumerate() {
                 planes[i] = planes[i].max(best.0.dot(&q.coords) - best.1 - INFLATION_M);
-                bound[i] = with_map(i, planes[i], maps[i]);
+                bound[i] = with_map(planes[i], maps[i]);
             }
         }
         // Validation on fresh points, with the bound the queries use.
@@ -674,7 +669,7 @@ impl LinkHull {
     /// support map's.
     #[inline]
     pub fn lower_bound(&self, p: &Point3<f64>, known: f64) -> f64 {
-        self.map_bound(p, known, self.planes_bound(p, known))
+        self.map_bound(p, self.planes_bound(p, known))
     }
 
     /// The first, cheap stage of [`Self::lower_bound`]: `known` raised by the planes.
@@ -686,8 +681,8 @@ impl LinkHull {
     /// The second stage of [`Self::lower_bound`]: `bound` (the first stage's) raised by the
     /// support map where it says the point is far enough.
     #[inline]
-    pub(crate) fn map_bound(&self, p: &Point3<f64>, known: f64, bound: f64) -> f64 {
-        if known >= MAP_FROM_M {
+    pub(crate) fn map_bound(&self, p: &Point3<f64>, bound: f64) -> f64 {
+        if bound >= MAP_FROM_M {
             bound.max(self.map.lower_bound(p).0 - INFLATION_M)
         } else {
             bound
@@ -713,9 +708,9 @@ impl LinkHull {
         let mut b = self.planes.lower_bound_lanes(p);
         for (l, b) in b.iter_mut().enumerate() {
             *b = known[l].max(*b - INFLATION_M);
-            if known[l] >= MAP_FROM_M {
+            if *b >= MAP_FROM_M {
                 let q = Point3::new(p[0][l], p[1][l], p[2][l]);
-                *b = self.lower_bound(&q, known[l]);
+                *b = self.map_bound(&q, *b);
             }
         }
         b

@@ -111,6 +111,33 @@ fn fitted_model_is_conservative_and_within_millimetres_of_the_meshes() {
     assert!(tight >= 0.99, "{tight}");
 }
 
+/// Near the arm (PyBullet's distance under 10 cm), no link's fitted bound is much looser than
+/// the others': at most 3% of each link's cases are more than 5 mm too conservative.
+#[test]
+fn every_link_is_fitted_as_tightly_near_the_arm() {
+    let f = fixture();
+    let cases = sphere_cases(&model(ModelGeometry::Fitted), &f);
+    for link in (0..8).map(|i| format!("lbr_iiwa_link_{i}")) {
+        let near: Vec<f64> = cases
+            .iter()
+            .filter(|(l, want, _)| *l == link && *want < 0.1)
+            .map(|c| c.2)
+            .collect();
+        let loose = near.iter().filter(|e| **e < -0.005).count();
+        let worst = near.iter().copied().fold(0.0f64, f64::min);
+        println!(
+            "{link}: {loose} of {} cases within 10 cm more than 5 mm conservative (worst {:.1} mm)",
+            near.len(),
+            1e3 * worst
+        );
+        assert!(
+            loose as f64 <= 0.03 * near.len() as f64,
+            "{link}: {loose} of {}",
+            near.len()
+        );
+    }
+}
+
 #[test]
 fn convex_hull_model_matches_pybullet_within_its_margin() {
     let f = fixture();

@@ -1,7 +1,7 @@
 //! Episodes stay bit-identical: for every guidance mode (and the variants the experiments use),
 //! a hash of each reset's outputs (observation, reference, IK goal, reward target, distances)
-//! and of a few steps of a fixed action sequence, against hashes recorded from the code before
-//! the reset was made faster (`tests/data/reset_identity.json`).
+//! and of a few steps of a fixed action sequence, against recorded hashes
+//! (`tests/data/reset_identity.json`): what the environment computes changes only on purpose.
 //!
 //! Re-record (only when a change of results is intended) with
 //! `VEER_RECORD_RESET_IDENTITY=1 cargo test -p veer-env --test reset_identity`.

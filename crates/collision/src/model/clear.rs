@@ -354,7 +354,7 @@ impl RobotCollisionModel {
                             Some(h) => {
                                 let known = d + s.radius_m;
                                 let b = h.planes_bound(&p, known);
-                                h.map_bound(&p, known, b) - s.radius_m
+                                h.map_bound(&p, b) - s.radius_m
                             }
                         };
                         if v > threshold_m {

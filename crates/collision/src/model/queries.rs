@@ -252,7 +252,7 @@ impl RobotCollisionModel {
                 let known = d + s.radius_m;
                 let b = h.planes_bound(&p, known);
                 if b - s.radius_m < best {
-                    best.min(h.map_bound(&p, known, b) - s.radius_m)
+                    best.min(h.map_bound(&p, b) - s.radius_m)
                 } else {
                     best
                 }
