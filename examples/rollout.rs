@@ -1,12 +1,17 @@
 //! Roll out a scripted (or stdin) policy in the paper's environment.
 //!
 //! ```text
-//! cargo run --release --example rollout -- [--scenario FILE] [--guidance MODE] [--seed S]
-//!     [--policy zero|random|straight|reference|stdin] [--episodes N] [--summary-only]
+//! cargo run --release --example rollout -- [--scenario paper|dynamic|FILE] [--guidance MODE]
+//!     [--seed S] [--policy zero|random|straight|reference|stdin] [--safety none|pf|cbf]
+//!     [--replan-period S] [--episodes N] [--summary-only]
 //! ```
 //! Prints one JSON line per step (observation, action, a_hat, every reward term, distances,
 //! collision, success) and a summary line
-//! `{"episodes": N, "success_rate": x, "collision_rate": y, "timeout_rate": z, "mean_return": r}`.
+//! `{"episodes": N, "success_rate": x, "collision_rate": y, "timeout_rate": z, "mean_return": r,
+//! ...}` with also the compute per control step (the policy and the environment's step, its
+//! re-plans included: `mean_step_us`, `p99_step_us`, `max_step_us`, and `over_period`, the steps
+//! that took longer than one control period), the episodes whose scene may be unsolvable
+//! (`scenes_flagged`) and the mean time to the target of the successes.
 //! Episodes use seeds `S, S+1, ...`. With `--policy stdin`, each line of stdin is a JSON array of
 //! 7 actions.
 
@@ -17,7 +22,9 @@ use clap::{Parser, ValueEnum};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
-use veer::env::{ArmEnv, ArmEnvConfig, GuidanceMode, Outcome, ScriptedPolicy};
+use veer::env::{
+    ArmEnv, ArmEnvConfig, GuidanceMode, Outcome, SafetyConfig, SafetyKind, ScriptedPolicy,
+};
 
 mod support;
 
@@ -28,6 +35,13 @@ enum PolicyArg {
     Straight,
     Reference,
     Stdin,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SafetyArg {
+    None,
+    Pf,
+    Cbf,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -43,9 +57,10 @@ enum GuidanceArg {
 #[derive(Parser)]
 #[command(allow_negative_numbers = true)]
 struct Args {
-    /// Scenario file (TOML or JSON, fields of `ArmEnvConfig`); default the paper preset.
+    /// A preset (`paper`, `dynamic`) or a scenario file (TOML or JSON, fields of
+    /// `ArmEnvConfig`); default the paper preset.
     #[arg(long)]
-    scenario: Option<std::path::PathBuf>,
+    scenario: Option<String>,
     /// Guidance mode (overrides the scenario's).
     #[arg(long, value_enum)]
     guidance: Option<GuidanceArg>,
@@ -61,6 +76,13 @@ struct Args {
     /// Print only the summary line.
     #[arg(long)]
     summary_only: bool,
+    /// A safety layer behind the reference tracker: none, pf (potential field) or cbf (control
+    /// barrier QP).
+    #[arg(long, value_enum, default_value = "none")]
+    safety: SafetyArg,
+    /// Re-plan every this many seconds (overrides `guidance.replan_period_s`; 0: once).
+    #[arg(long)]
+    replan_period: Option<f64>,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -70,8 +92,19 @@ fn main() -> anyhow::Result<()> {
 fn run() -> anyhow::Result<()> {
     let args = Args::parse();
     let mut config = match &args.scenario {
-        Some(p) => ArmEnvConfig::from_file(p)?,
+        Some(p) => ArmEnvConfig::from_name_or_file(p)?,
         None => ArmEnvConfig::paper(),
+    };
+    if let Some(p) = args.replan_period {
+        config.guidance.replan_period_s = p;
+    }
+    let safety = SafetyConfig {
+        kind: match args.safety {
+            SafetyArg::None => SafetyKind::None,
+            SafetyArg::Pf => SafetyKind::PotentialField,
+            SafetyArg::Cbf => SafetyKind::Cbf,
+        },
+        ..SafetyConfig::default()
     };
     if let Some(g) = args.guidance {
         config.guidance.mode = match g {
@@ -93,6 +126,9 @@ fn run() -> anyhow::Result<()> {
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
     let (mut successes, mut collisions, mut timeouts, mut total_return) = (0u64, 0u64, 0u64, 0.0);
+    let (mut flagged, mut time_to_target) = (0u64, 0.0);
+    let mut step_us: Vec<f64> = Vec::new();
+    let period_us = 1e6 * env.config().dt_s;
     let mut action = vec![0.0f32; dof];
     for episode in 0..args.episodes {
         let seed = args
@@ -101,14 +137,18 @@ fn run() -> anyhow::Result<()> {
             .context("--seed plus --episodes exceeds u64::MAX")?;
         env.reset_episode(Some(seed))?;
         loop {
+            let started = std::time::Instant::now();
             match args.policy {
                 PolicyArg::Zero => ScriptedPolicy::Zero.act(&mut env, &mut rng, &mut action)?,
                 PolicyArg::Random => ScriptedPolicy::Random.act(&mut env, &mut rng, &mut action)?,
                 PolicyArg::Straight => {
                     ScriptedPolicy::Straight.act(&mut env, &mut rng, &mut action)?
                 }
-                PolicyArg::Reference => {
+                PolicyArg::Reference if safety.kind == SafetyKind::None => {
                     ScriptedPolicy::Reference.act(&mut env, &mut rng, &mut action)?
+                }
+                PolicyArg::Reference => {
+                    ScriptedPolicy::SafeReference(safety).act(&mut env, &mut rng, &mut action)?
                 }
                 PolicyArg::Stdin => {
                     let Some(line) = lines.next() else {
@@ -127,6 +167,9 @@ fn run() -> anyhow::Result<()> {
                 }
             }
             let (reward, terminated, truncated) = env.step_in_place(&action)?;
+            if !matches!(args.policy, PolicyArg::Stdin) {
+                step_us.push(started.elapsed().as_secs_f64() * 1e6);
+            }
             if !args.summary_only {
                 let i = env.info();
                 writeln!(
@@ -147,14 +190,27 @@ fn run() -> anyhow::Result<()> {
                 break;
             }
         }
+        flagged += u64::from(!env.summary().scene_ok);
         match env.outcome() {
-            Outcome::Success => successes += 1,
+            Outcome::Success => {
+                successes += 1;
+                time_to_target += env.time_s();
+            }
             Outcome::Collision => collisions += 1,
             _ => timeouts += 1,
         }
         total_return += env.summary().episode_return;
     }
     let n = args.episodes.max(1) as f64;
+    step_us.sort_by(f64::total_cmp);
+    let pick = |q: f64| {
+        step_us
+            .get(((step_us.len().max(1) - 1) as f64 * q).round() as usize)
+            .copied()
+            .unwrap_or(0.0)
+    };
+    let mean_step_us = step_us.iter().sum::<f64>() / step_us.len().max(1) as f64;
+    let over_period = step_us.iter().filter(|&&t| t > period_us).count();
     writeln!(
         out,
         "{}",
@@ -164,6 +220,12 @@ fn run() -> anyhow::Result<()> {
             "collision_rate": collisions as f64 / n,
             "timeout_rate": timeouts as f64 / n,
             "mean_return": total_return / n,
+            "mean_time_to_target_s": if successes > 0 { time_to_target / successes as f64 } else { f64::NAN },
+            "scenes_flagged": flagged,
+            "mean_step_us": mean_step_us,
+            "p99_step_us": pick(0.99),
+            "max_step_us": pick(1.0),
+            "over_period": over_period,
         })
     )?;
     Ok(())

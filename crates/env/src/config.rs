@@ -166,6 +166,23 @@ pub enum ObservationMode {
     /// The paper's state, then the end-effector position (3), the final target (3), the current
     /// reference target (3) and the obstacles' velocities (3 each, m/s).
     Extended,
+    /// What a policy needs in a scene it cannot foresee, and no more: `q` (7, rad), the target
+    /// (3, m), the reference's next point (3, m; the target without guidance), then
+    /// `observation_slots` spheres, nearest to the arm first, each as a mask (1 for a sphere, 0
+    /// for an empty slot), its centre (3, m) and its velocity (3, m/s).
+    Dynamic,
+}
+
+/// What the planners know of the spheres' motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Prediction {
+    /// Their whole motion, which the paper's periodic spheres make known. Default.
+    #[default]
+    Known,
+    /// The present only: each sphere's position and velocity now, extrapolated at constant
+    /// velocity (what a robot's perception gives).
+    ConstantVelocity,
 }
 
 /// How RRT guides the agent (SPEC §4).
@@ -223,6 +240,12 @@ pub enum ReferenceTarget {
     /// advancing when the end effector comes within `waypoint_tolerance_m` (the reading of
     /// `shared/baselines/paper_env.py`); the last waypoint is the target.
     Waypoint,
+    /// The final target: the reference guides through the observation, the residual tracker
+    /// and the demonstrations only. For a reference re-planned from the arm's own position
+    /// (every `replan_period_s`), whose point at the current time is the end effector itself
+    /// after each re-plan, so that eq. 5's `25 / D` would pay up to 25,000 per step whatever
+    /// the policy does.
+    Final,
 }
 
 /// Settings of the planner-based guidance.
@@ -282,6 +305,12 @@ pub struct GuidanceConfig {
     pub residual_scale: f64,
     /// Proportional gain of the tracker on the position error, 1/s, in `[0, 10,000]`. Default 4.
     pub tracking_gain_per_s: f64,
+    /// What the planners know of the spheres' motion. Default known.
+    pub prediction: Prediction,
+    /// `rrt`, `space_time` and `residual`: plan again from the current state every this long,
+    /// against what the planners know then, s, in `[0, 3600]`; 0 plans once, at reset. A failed
+    /// re-plan keeps the reference. Default 0.
+    pub replan_period_s: f64,
 }
 
 impl GuidanceConfig {
@@ -328,6 +357,8 @@ impl Default for GuidanceConfig {
             waypoint_tolerance_m: 0.1,
             spacetime_horizon_s: 6.0,
             replan_lookahead_s: 0.5,
+            prediction: Prediction::Known,
+            replan_period_s: 0.0,
             replan_max: 4,
             residual_reference: ReferenceKind::Rrt,
             residual_scale: 0.5,
@@ -380,8 +411,90 @@ pub struct ArmEnvConfig {
     pub success_radius_m: f64,
     /// What the observation holds. Default paper.
     pub observation: ObservationMode,
+    /// `dynamic` observation: the sphere slots, in `[1, 64]`; unset, the most spheres the scene
+    /// has (`family.spheres[1]`, or `obstacles`). With fewer slots than spheres the nearest are
+    /// shown (a policy evaluated on a family with more spheres than it trained with).
+    pub observation_slots: Option<usize>,
     /// RRT guidance.
     pub guidance: GuidanceConfig,
+    /// A safety layer on every joint velocity command before it is integrated (the policy's
+    /// after eq. 3, with the residual tracker's): a shield that sees only the present
+    /// ([`crate::SafetyConfig`]). Default none.
+    pub safety: crate::SafetyConfig,
+    /// A family of scenes drawn at every reset from the episode's seed (target, start,
+    /// spheres and their paths); unset, the fixed scene of `target_m`, `start_q_rad` and
+    /// `obstacles` (the paper's). See [`ArmEnvConfig::dynamic`].
+    pub family: Option<SceneFamily>,
+}
+
+/// A family of scenes no plan at reset can foresee (the `dynamic` preset's defaults).
+///
+/// At every reset, from the episode's seed: the start (the fixed `start_q_rad`, or drawn), a
+/// target in a box in front of the arm, reachable and away from the start's end effector, and
+/// 1 to 4 spheres that start clear of the arm and travel in straight runs between waypoints
+/// drawn in a box covering the way from the arm to the target (half of them near that way),
+/// turning at every waypoint. A scene for which `max_draws` draws could not meet every
+/// condition is used as drawn and flagged (`EpisodeSummary::scene_ok`), never dropped.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SceneFamily {
+    /// Lower corner of the box the target is drawn in, world frame, m. Default (0.35, -0.45, 0.2).
+    pub target_min_m: [f64; 3],
+    /// Upper corner of the target box, m. Default (0.70, 0.45, 0.75).
+    pub target_max_m: [f64; 3],
+    /// Least distance of the target from the start's end effector, m, in `[0, 10]`. Default 0.3.
+    pub min_target_distance_m: f64,
+    /// The target must be reached by inverse kinematics within this, m, in `(0, 1]` (the
+    /// success radius is 0.1 m). Default 0.01.
+    pub target_tolerance_m: f64,
+    /// Draw the start configuration too (else `start_q_rad`). Default false.
+    pub random_start: bool,
+    /// A drawn start lies within this fraction of each joint's range around its middle, in
+    /// `[0, 1]`. Default 0.5.
+    pub start_range_fraction: f64,
+    /// Least and most spheres, in `[0, 16]`, least <= most. Default [1, 4].
+    pub spheres: [usize; 2],
+    /// Radius range, m, in `[0.01, 1]`. Default [0.05, 0.10].
+    pub radius_m: [f64; 2],
+    /// Speed range, m/s, in `[0, 5]`. Default [0.1, 0.4].
+    pub speed_mps: [f64; 2],
+    /// Lower corner of the box the spheres start and turn in, m: in front of the arm's fixed
+    /// base, so that no sphere can strike a link that cannot move away. Default (0.25, -0.5, 0.15).
+    pub sphere_min_m: [f64; 3],
+    /// Upper corner of the sphere box, m. Default (0.85, 0.5, 1.2).
+    pub sphere_max_m: [f64; 3],
+    /// Least clearance of every sphere from the arm at the start, beyond the collision margin,
+    /// m, in `[0, 10]`. Default 0.1.
+    pub start_clearance_m: f64,
+    /// Shortest straight run between two waypoints, m, in `(0, 10]`. Default 0.15.
+    pub min_run_m: f64,
+    /// Waypoints near the way to the target lie within this of it in each coordinate, m, in
+    /// `[0, 10]`. Default 0.1.
+    pub crossing_jitter_m: f64,
+    /// Draws of a scene before it is used as it is and flagged, in `[1, 10,000]`. Default 100.
+    pub max_draws: usize,
+}
+
+impl Default for SceneFamily {
+    fn default() -> Self {
+        SceneFamily {
+            target_min_m: [0.35, -0.45, 0.2],
+            target_max_m: [0.70, 0.45, 0.75],
+            min_target_distance_m: 0.3,
+            target_tolerance_m: 0.01,
+            random_start: false,
+            start_range_fraction: 0.5,
+            spheres: [1, 4],
+            radius_m: [0.05, 0.10],
+            speed_mps: [0.1, 0.4],
+            sphere_min_m: [0.25, -0.5, 0.15],
+            sphere_max_m: [0.85, 0.5, 1.2],
+            start_clearance_m: 0.1,
+            min_run_m: 0.15,
+            crossing_jitter_m: 0.1,
+            max_draws: 100,
+        }
+    }
 }
 
 impl Default for ArmEnvConfig {
@@ -425,8 +538,64 @@ impl ArmEnvConfig {
             collision_margin_m: 0.01,
             success_radius_m: 0.1,
             observation: ObservationMode::Paper,
+            observation_slots: None,
             guidance: GuidanceConfig::default(),
+            safety: crate::SafetyConfig::default(),
+            family: None,
         }
+    }
+
+    /// The `dynamic` family ([`SceneFamily::default`]): random targets, 1 to 4 spheres on
+    /// paths no plan at reset foresees, the `dynamic` observation, and planners that see only
+    /// the present (constant-velocity predictions, snapshot plans re-planned every 0.25 s when
+    /// guided), the reward aimed at the final target (`ReferenceTarget::Final`), and 300 steps (12.5 s: a tracker that waits for a sphere to pass still
+    /// arrives). The rest is the paper's (reward, action, margins).
+    pub fn dynamic() -> Self {
+        let mut c = ArmEnvConfig::paper();
+        c.max_steps = 300;
+        c.obstacles.clear();
+        c.randomize_phase = false;
+        c.observation = ObservationMode::Dynamic;
+        c.family = Some(SceneFamily::default());
+        c.guidance.plan_obstacles = PlanObstacles::Snapshot;
+        c.guidance.prediction = Prediction::ConstantVelocity;
+        c.guidance.replan_period_s = 0.25;
+        c.guidance.reference_target = ReferenceTarget::Final;
+        c
+    }
+
+    /// The named presets: `paper` ([`Self::paper`]) and `dynamic` ([`Self::dynamic`]).
+    pub const PRESETS: [&'static str; 2] = ["paper", "dynamic"];
+
+    /// The preset called `name`, if there is one.
+    pub fn preset(name: &str) -> Option<Self> {
+        match name {
+            "paper" => Some(ArmEnvConfig::paper()),
+            "dynamic" => Some(ArmEnvConfig::dynamic()),
+            _ => None,
+        }
+    }
+
+    /// A preset by name ([`Self::PRESETS`]), else a scenario file ([`Self::from_file`]).
+    pub fn from_name_or_file(name_or_path: &str) -> Result<Self> {
+        match Self::preset(name_or_path) {
+            Some(c) if !Path::new(name_or_path).exists() => Ok(c),
+            _ => Self::from_file(name_or_path),
+        }
+    }
+
+    /// The most spheres an episode has: the family's most, or the fixed obstacles.
+    pub fn max_spheres(&self) -> usize {
+        match &self.family {
+            Some(f) => f.spheres[1],
+            None => self.obstacles.len(),
+        }
+    }
+
+    /// The `dynamic` observation's sphere slots ([`Self::observation_slots`], or
+    /// [`Self::max_spheres`]).
+    pub fn sphere_slots(&self) -> usize {
+        self.observation_slots.unwrap_or_else(|| self.max_spheres())
     }
 
     /// The geometry the environment uses: `geometry`, or the robot's default when unset
@@ -722,11 +891,126 @@ impl ArmEnvConfig {
             g.tracking_gain_per_s,
             Range::closed(0.0, 1e4),
         )?;
+        check(
+            "guidance.replan_period_s",
+            g.replan_period_s,
+            Range::closed(0.0, HOUR_S),
+        )?;
+        if let Some(n) = self.observation_slots {
+            count("observation_slots", n as u64, 1, MAX_OBSTACLES as u64)?;
+        }
+        if let Some(f) = &self.family {
+            f.validate(SCENE_M)?;
+            if self.observation != ObservationMode::Dynamic {
+                return Err(invalid(
+                    "observation",
+                    "a family's sphere count varies by episode: use the dynamic observation".into(),
+                ));
+            }
+            if g.mode != GuidanceMode::None && g.prediction != Prediction::ConstantVelocity {
+                return Err(invalid(
+                    "guidance.prediction",
+                    "a family's spheres turn at random times, so planners can know only the \
+                     present: use constant_velocity"
+                        .into(),
+                ));
+            }
+            if g.mode != GuidanceMode::None && g.joint_plan_obstacles() == PlanObstacles::Swept {
+                return Err(invalid(
+                    "guidance.plan_obstacles",
+                    "a family's spheres have no segment to sweep: use snapshot".into(),
+                ));
+            }
+        }
         // The planner's own checks (all implied by the ones above).
         p.validate()?;
         Ok(())
     }
 }
+
+impl SceneFamily {
+    /// Checks every field against the range its doc gives (the error names it as
+    /// `family.FIELD`); positions within `[-scene_m, scene_m]`.
+    fn validate(&self, scene_m: f64) -> Result<()> {
+        for (field, lo, hi) in [
+            (
+                "family.target_min_m",
+                &self.target_min_m,
+                &self.target_max_m,
+            ),
+            (
+                "family.sphere_min_m",
+                &self.sphere_min_m,
+                &self.sphere_max_m,
+            ),
+        ] {
+            position(field, None, lo, scene_m)?;
+            position(field, None, hi, scene_m)?;
+            if (0..3).any(|k| lo[k] > hi[k]) {
+                return Err(invalid(
+                    field,
+                    format!("the lower corner {lo:?} must not be above the upper one {hi:?}"),
+                ));
+            }
+        }
+        check(
+            "family.min_target_distance_m",
+            self.min_target_distance_m,
+            Range::closed(0.0, scene_m),
+        )?;
+        check(
+            "family.target_tolerance_m",
+            self.target_tolerance_m,
+            Range::above(0.0, 1.0),
+        )?;
+        check(
+            "family.start_range_fraction",
+            self.start_range_fraction,
+            Range::closed(0.0, 1.0),
+        )?;
+        let [lo, hi] = self.spheres;
+        count("family.spheres", hi as u64, 0, MAX_FAMILY_SPHERES as u64)?;
+        if lo > hi {
+            return Err(invalid(
+                "family.spheres",
+                format!("the least ({lo}) must not exceed the most ({hi})"),
+            ));
+        }
+        for (field, [a, b], range) in [
+            ("family.radius_m", self.radius_m, Range::closed(0.01, 1.0)),
+            ("family.speed_mps", self.speed_mps, Range::closed(0.0, 5.0)),
+        ] {
+            check(field, a, range)?;
+            check(field, b, range)?;
+            if a > b {
+                return Err(invalid(
+                    field,
+                    format!("the least ({a}) must not exceed the most ({b})"),
+                ));
+            }
+        }
+        check(
+            "family.start_clearance_m",
+            self.start_clearance_m,
+            Range::closed(0.0, scene_m),
+        )?;
+        check(
+            "family.min_run_m",
+            self.min_run_m,
+            Range::above(0.0, scene_m),
+        )?;
+        check(
+            "family.crossing_jitter_m",
+            self.crossing_jitter_m,
+            Range::closed(0.0, scene_m),
+        )?;
+        count("family.max_draws", self.max_draws as u64, 1, 10_000)?;
+        Ok(())
+    }
+}
+
+/// Most spheres of a family (`family.spheres`).
+const MAX_FAMILY_SPHERES: usize = 16;
 
 /// Most control steps per episode (`max_steps`): the guidance's reference holds one
 /// configuration per step.

@@ -25,14 +25,16 @@ mod error;
 mod guidance;
 mod policy;
 mod reward;
+mod safety;
+mod scene;
 mod vec_env;
 
 pub use arm_env::{ArmEnv, EpisodeSummary, Outcome, StepInfo};
 pub use batch::{ArmBatch, Autoreset, BatchStep};
 pub use config::{
     ActionConfig, ArmEnvConfig, GuidanceConfig, GuidanceMode, ObservationMode, ObstacleConfig,
-    PlanObstacles, PositionShaping, ReferenceKind, ReferenceTarget, RewardConfig, RobotSource,
-    SmoothnessNorm,
+    PlanObstacles, PositionShaping, Prediction, ReferenceKind, ReferenceTarget, RewardConfig,
+    RobotSource, SceneFamily, SmoothnessNorm,
 };
 pub use error::{EnvError, Result};
 pub use guidance::Reference;
@@ -41,7 +43,9 @@ pub use reward::{
     RewardTerms, direction_reward, obstacle_reward, position_reward, posture_reward,
     smoothness_reward,
 };
+pub use safety::{SafetyConfig, SafetyKind};
+pub use scene::{ConstantVelocity, DrawnScene, SphereMotion, Waypoints};
 pub use vec_env::{VecEnv, VecEnvError};
-pub use veer_collision::ModelGeometry;
+pub use veer_collision::{ModelGeometry, ObstacleMotion};
 /// The environment trait and its spaces, re-exported so that users of the env need no other crate.
 pub use veer_rl::{BoxSpace, Environment, InfoMap, Step};

@@ -5,9 +5,10 @@ use rand::Rng;
 use crate::arm_env::ArmEnv;
 use crate::config::GuidanceMode;
 use crate::error::Result;
+use crate::safety::SafetyConfig;
 
 /// A scripted policy.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ScriptedPolicy {
     /// All zeros (only the eq. 3 noise moves the arm).
     Zero,
@@ -19,6 +20,9 @@ pub enum ScriptedPolicy {
     /// Tracks the guidance reference (feed-forward plus feedback); zero in residual mode, where
     /// the environment adds the tracker itself.
     Reference,
+    /// [`ScriptedPolicy::Reference`] behind a safety layer (a potential field or a control
+    /// barrier on the joint velocities; see [`SafetyConfig`]). Not for residual mode.
+    SafeReference(SafetyConfig),
     /// Tracks the reference up to its last pose farther than `standoff_mm` millimetres from the
     /// target, then holds that pose: the hovering that a reward paid every step can prefer to
     /// arriving. Not for residual mode.
@@ -66,6 +70,14 @@ impl ScriptedPolicy {
                     let k = env.step_index();
                     env.tracking_velocity_between(k.min(stop), (k + 1).min(stop), &mut v);
                 }
+                for (a, v) in action.iter_mut().zip(&v) {
+                    *a = (v / full).clamp(-1.0, 1.0) as f32;
+                }
+            }
+            ScriptedPolicy::SafeReference(safety) => {
+                let mut v = vec![0.0; action.len()];
+                env.tracking_velocity(&mut v);
+                safety.filter(env, &mut v, full)?;
                 for (a, v) in action.iter_mut().zip(&v) {
                     *a = (v / full).clamp(-1.0, 1.0) as f32;
                 }

@@ -75,7 +75,8 @@ fn hash_reset(h: &mut Fnv, env: &ArmEnv) {
     h.f64s(env.target_m().as_slice());
     h.u64(env.summary().plan_ok as u64);
     for (r, m) in env.obstacles() {
-        h.f64s(&[*r, m.phase]);
+        let phase = m.as_back_and_forth().map_or(f64::NAN, |m| m.phase);
+        h.f64s(&[*r, phase]);
     }
 }
 

@@ -103,13 +103,16 @@ pub struct RunConfig {
     /// and kept as demonstrations, which minibatches and the actor's loss then use as `sac.demo`
     /// or `ddpg.demo` say. The learned policy acts alone. Needs guidance. Default 0.
     pub demo_episodes: usize,
+    /// The scene's name: `paper`, `dynamic` or a scenario file's stem; a scene other than the
+    /// paper's prefixes the scenario's name (`dynamic_sac_rrt_demo_bc`). Default `paper`.
+    pub scene: String,
 }
 
 /// The named configurations of the paper's architecture (SAC or DDPG outputs the joint
 /// velocities, no tracker; the RRT path reaches the agent through its observation, its reward
 /// and, in the `demo` ones, demonstrations), with what each changes. `docs/results.md` has
 /// their screening.
-pub const VARIANTS: [(&str, &str); 11] = [
+pub const VARIANTS: [(&str, &str); 13] = [
     (
         "fixedref",
         "the planner seeded the same at every reset: one reference path, a function of time",
@@ -151,6 +154,14 @@ pub const VARIANTS: [(&str, &str); 11] = [
         "demo_bcheavy_fixedref",
         "demo_bc_fixedref cloning five times as strongly (weight 2.0 |Q|)",
     ),
+    (
+        "cbf",
+        "every command behind the control-barrier safety layer (a shield on the joint velocities)",
+    ),
+    (
+        "demo_bc_cbf",
+        "demo_bc with every command, the teacher's included, behind the control-barrier shield",
+    ),
 ];
 
 /// Applies the named variant of [`VARIANTS`] to `config` and names it so.
@@ -176,6 +187,11 @@ pub fn apply_variant(config: &mut RunConfig, name: &str) -> Result<()> {
         "extended" => config.env.observation = veer_env::ObservationMode::Extended,
         "demo" => demos(config, false, false),
         "demo_bc" => demos(config, true, false),
+        "cbf" => config.env.safety.kind = veer_env::SafetyKind::Cbf,
+        "demo_bc_cbf" => {
+            demos(config, true, false);
+            config.env.safety.kind = veer_env::SafetyKind::Cbf;
+        }
         "demo_bc_fixedref"
         | "demo_bcq_fixedref"
         | "demo_bc_fixedref_potential"
@@ -219,6 +235,7 @@ impl Default for RunConfig {
             ddpg: DdpgConfig::paper(),
             variant: None,
             demo_episodes: 0,
+            scene: "paper".into(),
         }
     }
 }
@@ -255,13 +272,37 @@ impl RunConfig {
         self.env.guidance.mode
     }
 
-    /// The scenario's name (`sac_rrt`, `sac`, `ddpg_rrt`, `ddpg`, `sac_residual`, ...).
+    /// The scenario's name (`sac_rrt`, `sac`, `ddpg_rrt`, `ddpg`, `sac_residual`, ...), after
+    /// the scene's unless it is the paper's (`dynamic_sac_residual`).
     pub fn scenario(&self) -> String {
         let base = scenario_name(self.algo, self.guidance());
-        match &self.variant {
+        let base = match &self.variant {
             Some(v) => format!("{base}_{v}"),
             None => base,
+        };
+        if self.scene == "paper" {
+            base
+        } else {
+            format!("{}_{base}", self.scene)
         }
+    }
+
+    /// Uses the scene `name_or_path` (a preset, [`ArmEnvConfig::PRESETS`], or a scenario
+    /// file) as the environment, keeping the guidance mode; names it after the preset or the
+    /// file's stem.
+    pub fn with_scene(&mut self, name_or_path: &str) -> Result<()> {
+        let mode = self.env.guidance.mode;
+        self.env = ArmEnvConfig::from_name_or_file(name_or_path)?;
+        self.env.guidance.mode = mode;
+        self.scene = match ArmEnvConfig::preset(name_or_path) {
+            Some(_) if !Path::new(name_or_path).exists() => name_or_path.to_string(),
+            _ => Path::new(name_or_path)
+                .file_stem()
+                .map_or("scene".into(), |s| {
+                    s.to_string_lossy().replace(['-', '.', ' '], "_")
+                }),
+        };
+        Ok(())
     }
 
     /// Copies the run's seed into the algorithm's config, names the collision geometry
@@ -287,6 +328,17 @@ impl RunConfig {
             return Err(Error::Config(
                 "demo_episodes needs guidance: the teacher tracks the RRT reference".into(),
             ));
+        }
+        if self.scene.is_empty()
+            || !self
+                .scene
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_')
+        {
+            return Err(Error::Config(format!(
+                "scene {:?} must be letters, digits and underscores",
+                self.scene
+            )));
         }
         if let Some(v) = &self.variant
             && (v.is_empty() || !v.chars().all(|c| c.is_ascii_alphanumeric() || c == '_'))

@@ -63,6 +63,115 @@ pub struct EvalStats {
     /// Mean over episodes of the smallest arm-to-obstacle distance, m.
     #[serde(with = "crate::json_f64")]
     pub mean_min_distance_m: f64,
+    /// 95% interval of the success rate (Wilson's score interval).
+    #[serde(default)]
+    pub success_ci95: [f64; 2],
+    /// 95% interval of the collision rate.
+    #[serde(default)]
+    pub collision_ci95: [f64; 2],
+    /// 95% interval of the time-out rate.
+    #[serde(default)]
+    pub timeout_ci95: [f64; 2],
+    /// Mean time to the target over the successes, s (NaN without one).
+    #[serde(with = "crate::json_f64", default = "nan")]
+    pub mean_time_to_target_s: f64,
+    /// Episodes whose drawn scene did not meet every condition (may be unsolvable).
+    #[serde(default)]
+    pub scenes_flagged: usize,
+}
+
+fn nan() -> f64 {
+    f64::NAN
+}
+
+/// Wilson's 95% score interval of `k` successes in `n` trials.
+pub fn wilson95(k: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [0.0, 1.0];
+    }
+    let (z, n, p) = (1.959_964, n as f64, k as f64 / n as f64);
+    let d = 1.0 + z * z / n;
+    let c = (p + z * z / (2.0 * n)) / d;
+    let h = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / d;
+    [(c - h).max(0.0), (c + h).min(1.0)]
+}
+
+/// What an evaluation keeps of one episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeResult {
+    /// How it ended.
+    pub outcome: Outcome,
+    /// Its return.
+    pub episode_return: f64,
+    /// Its end effector's path length, m.
+    pub path_length_m: f64,
+    /// Its steps.
+    pub steps: usize,
+    /// Its smallest arm-to-obstacle distance, m.
+    pub min_distance_m: f64,
+    /// Its time, s.
+    pub time_s: f64,
+    /// Whether its drawn scene met every condition.
+    pub scene_ok: bool,
+}
+
+impl EpisodeResult {
+    /// The episode `env` has just ended.
+    pub fn of(env: &ArmEnv, episode_return: f64) -> Self {
+        let s = env.summary();
+        EpisodeResult {
+            outcome: env.outcome(),
+            episode_return,
+            path_length_m: s.ee_path_length_m,
+            steps: s.steps,
+            min_distance_m: s.min_distance_m,
+            time_s: env.time_s(),
+            scene_ok: s.scene_ok,
+        }
+    }
+}
+
+impl EvalStats {
+    /// The statistics of `episodes` at training step `step`.
+    pub fn of(episodes: &[EpisodeResult], step: u64) -> Self {
+        let count = |o: Outcome| episodes.iter().filter(|e| e.outcome == o).count();
+        let (n, success, collision) = (
+            episodes.len(),
+            count(Outcome::Success),
+            count(Outcome::Collision),
+        );
+        let timeout = n - success - collision;
+        let nf = n.max(1) as f64;
+        let returns: Vec<f64> = episodes.iter().map(|e| e.episode_return).collect();
+        let (mean_return, std_return) = veer_rl::mean_std(&returns);
+        let mean = |f: fn(&EpisodeResult) -> f64| episodes.iter().map(f).sum::<f64>() / nf;
+        let arrived: Vec<f64> = episodes
+            .iter()
+            .filter(|e| e.outcome == Outcome::Success)
+            .map(|e| e.time_s)
+            .collect();
+        EvalStats {
+            step,
+            episodes: n,
+            success_rate: success as f64 / nf,
+            collision_rate: collision as f64 / nf,
+            timeout_rate: timeout as f64 / nf,
+            mean_return,
+            std_return,
+            mean_path_length_m: mean(|e| e.path_length_m),
+            mean_length: mean(|e| e.steps as f64),
+            mean_min_distance_m: mean(|e| e.min_distance_m),
+            success_ci95: wilson95(success, n),
+            collision_ci95: wilson95(collision, n),
+            timeout_ci95: wilson95(timeout, n),
+            mean_time_to_target_s: if arrived.is_empty() {
+                f64::NAN
+            } else {
+                arrived.iter().sum::<f64>() / arrived.len() as f64
+            },
+            scenes_flagged: episodes.iter().filter(|e| !e.scene_ok).count(),
+        }
+    }
 }
 
 /// A full evaluation: the summary, per-joint action histograms and the first episodes' traces.
@@ -167,40 +276,16 @@ pub fn evaluate(
     let dof = veer_rl::Environment::action_space(env).dim();
     let mut histogram = vec![vec![0u64; ACTION_BINS]; dof];
     let mut traces = Vec::new();
-    let (mut success, mut collision) = (0usize, 0usize);
-    let mut returns = Vec::with_capacity(episodes);
-    let (mut path, mut length, mut min_d) = (0.0, 0.0, 0.0);
+    let mut results = Vec::with_capacity(episodes);
     for i in 0..episodes {
         let t = rollout(policy, env, seed + i as u64, &mut histogram)?;
-        let s = env.summary();
-        match t.outcome {
-            Outcome::Success => success += 1,
-            Outcome::Collision => collision += 1,
-            _ => {}
-        }
-        returns.push(t.episode_return);
-        path += s.ee_path_length_m;
-        length += s.steps as f64;
-        min_d += s.min_distance_m;
+        results.push(EpisodeResult::of(env, t.episode_return));
         if i < keep_traces {
             traces.push(t);
         }
     }
-    let n = episodes.max(1) as f64;
-    let (mean_return, std_return) = veer_rl::mean_std(&returns);
     Ok(Evaluation {
-        stats: EvalStats {
-            step,
-            episodes,
-            success_rate: success as f64 / n,
-            collision_rate: collision as f64 / n,
-            timeout_rate: (episodes - success - collision) as f64 / n,
-            mean_return,
-            std_return,
-            mean_path_length_m: path / n,
-            mean_length: length / n,
-            mean_min_distance_m: min_d / n,
-        },
+        stats: EvalStats::of(&results, step),
         action_histogram: histogram,
         traces,
     })

@@ -17,6 +17,7 @@
 //! ```
 
 mod agent;
+pub mod baselines;
 pub mod compare;
 pub mod config;
 pub mod diagnose;

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::{Deserialize, Serialize};
-use veer_env::ArmEnv;
+use veer_env::{ArmEnv, ArmEnvConfig};
 use veer_rl::checkpoint::{write_atomic, write_json};
 
 use crate::agent::Agent;
@@ -349,10 +349,20 @@ pub(crate) fn load_run(run_dir: &Path) -> Result<(RunConfig, Agent)> {
 }
 
 /// Evaluates a run folder's model (the final one, or the latest checkpoint of an unfinished
-/// run) over `episodes` episodes from `seed` (default: the run's evaluation seed).
-pub fn evaluate_run(run_dir: &Path, episodes: usize, seed: Option<u64>) -> Result<EvalStats> {
+/// run) over `episodes` episodes from `seed` (default: the run's evaluation seed), on the run's
+/// scene or on `scene` ([`scene_for_run`]).
+pub fn evaluate_run(
+    run_dir: &Path,
+    episodes: usize,
+    seed: Option<u64>,
+    scene: Option<&str>,
+) -> Result<EvalStats> {
     let (config, agent) = load_run(run_dir)?;
-    let mut env = ArmEnv::new(config.env.clone())?;
+    let env_config = match scene {
+        Some(s) => scene_for_run(&config.env, &ArmEnvConfig::from_name_or_file(s)?)?,
+        None => config.env.clone(),
+    };
+    let mut env = ArmEnv::new(env_config)?;
     let step = agent.state().num_timesteps;
     Ok(evaluate(
         agent.policy(),
@@ -363,4 +373,52 @@ pub fn evaluate_run(run_dir: &Path, episodes: usize, seed: Option<u64>) -> Resul
         step,
     )?
     .stats)
+}
+
+/// The scene `other` for a policy trained on `trained`: `other`'s robot placement, target,
+/// start, obstacles or family and time limit, with the policy's own observation, action,
+/// reward and guidance, and as many sphere slots as it observes (the nearest spheres fill them
+/// when `other` has more). Refused, saying why, when the observation layouts differ otherwise
+/// (another observation mode, robot or fixed obstacle count).
+pub fn scene_for_run(trained: &ArmEnvConfig, other: &ArmEnvConfig) -> Result<ArmEnvConfig> {
+    let differ = |what: String| {
+        Error::Config(format!(
+            "the scenario's observation differs from the one the policy was trained on: {what}"
+        ))
+    };
+    if other.observation != trained.observation {
+        return Err(differ(format!(
+            "it is {:?}, the policy's is {:?}",
+            other.observation, trained.observation
+        )));
+    }
+    if other.robot != trained.robot {
+        return Err(differ("another robot".into()));
+    }
+    if trained.observation != veer_env::ObservationMode::Dynamic
+        && other.obstacles.len() != trained.obstacles.len()
+    {
+        return Err(differ(format!(
+            "{} obstacles where the policy observes {}",
+            other.obstacles.len(),
+            trained.obstacles.len()
+        )));
+    }
+    let mut c = trained.clone();
+    c.target_m = other.target_m;
+    c.start_q_rad = other.start_q_rad.clone();
+    c.obstacles = other.obstacles.clone();
+    c.randomize_phase = other.randomize_phase;
+    c.family = other.family.clone();
+    c.max_steps = other.max_steps;
+    c.observation_slots = Some(trained.sphere_slots());
+    if other.max_spheres() > trained.sphere_slots() {
+        eprintln!(
+            "note: the scenario has up to {} spheres; the policy observes the nearest {} (its training layout)",
+            other.max_spheres(),
+            trained.sphere_slots()
+        );
+    }
+    c.validate()?;
+    Ok(c)
 }

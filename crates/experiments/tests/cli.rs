@@ -260,6 +260,9 @@ fn finished_run_reports_evaluates_and_refuses_bad_input() {
         + v["collision_rate"].as_f64().unwrap()
         + v["timeout_rate"].as_f64().unwrap();
     assert!((rates - 1.0).abs() < 1e-12);
+    // The 95% intervals and the time to target come with the rates.
+    let ci = v["success_ci95"].as_array().unwrap();
+    assert!(ci[0].as_f64().unwrap() <= v["success_rate"].as_f64().unwrap());
 
     // The diagnosis: the critic at the start state and the scripted policies' values.
     let o = Command::new(VEER)
@@ -281,6 +284,16 @@ fn finished_run_reports_evaluates_and_refuses_bad_input() {
         .map(|p| p["policy"].as_str().unwrap())
         .collect();
     assert_eq!(names[..2], ["reference", "hover_100mm"]);
+
+    // A policy of the paper's 14-D state cannot be evaluated on the dynamic family.
+    let o = Command::new(VEER)
+        .args(["eval", "--episodes", "2", "--scenario", "dynamic", "--run"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("observation differs"), "{err}");
 
     // `report` again on the folder of runs.
     let o = Command::new(VEER).arg("report").arg(&out).output().unwrap();
@@ -327,5 +340,66 @@ fn finished_run_reports_evaluates_and_refuses_bad_input() {
         .unwrap();
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("bogus_field"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_dynamic_scene_trains_names_its_runs_and_evaluates_on_a_harder_family() {
+    let dir = scratch("dynamic");
+    let config = write_config(&dir);
+    let out = dir.join("runs");
+    let st = Command::new(VEER)
+        .args([
+            "train",
+            "--scenario",
+            "dynamic",
+            "--guidance",
+            "residual",
+            "--steps",
+            "400",
+            "--config",
+        ])
+        .arg(&config)
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let run = only_run(&out);
+    let name = run.file_name().unwrap().to_string_lossy().to_string();
+    assert!(
+        name.starts_with("dynamic_sac_residual__sac__residual__"),
+        "{name}"
+    );
+    let toml = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    assert!(
+        toml.contains("scene = \"dynamic\"") && toml.contains("[env.family]"),
+        "{toml}"
+    );
+    // One more sphere and faster ones than it trained with: evaluated, its layout kept.
+    let harder = dir.join("harder.toml");
+    std::fs::write(
+        &harder,
+        "max_steps = 60\nobservation = \"dynamic\"\nrandomize_phase = false\nobstacles = []\n\
+         [family]\nspheres = [1, 5]\nspeed_mps = [0.15, 0.6]\n\
+         [guidance]\nplan_obstacles = \"snapshot\"\nprediction = \"constant_velocity\"\n",
+    )
+    .unwrap();
+    let o = Command::new(VEER)
+        .args(["eval", "--episodes", "3", "--seed", "2000000", "--scenario"])
+        .arg(&harder)
+        .arg("--run")
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("observes the nearest 4"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["episodes"], 3);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -37,14 +37,32 @@ fn merge(base: &mut serde_json::Value, overrides: serde_json::Value) {
     }
 }
 
-/// The scenario: the paper's preset, then the fields of `file` (TOML or JSON), then those of
-/// `overrides` (JSON text), nested tables merged field by field; validated.
-fn scenario(file: Option<&str>, overrides: Option<&str>) -> Result<ArmEnvConfig, EnvError> {
+/// The scenario: the preset `base` (default the paper's), then the fields of `file` (TOML or
+/// JSON), then those of `overrides` (JSON text), nested tables merged field by field; validated.
+fn scenario(
+    base: Option<&str>,
+    file: Option<&str>,
+    overrides: Option<&str>,
+) -> Result<ArmEnvConfig, EnvError> {
     let bad = |path: &str, reason: String| EnvError::Scenario {
         path: path.into(),
         reason,
     };
-    let mut value = serde_json::Value::Object(Default::default());
+    let mut value = match base {
+        None => serde_json::Value::Object(Default::default()),
+        Some(name) => {
+            let preset = ArmEnvConfig::preset(name).ok_or_else(|| {
+                bad(
+                    name,
+                    format!(
+                        "no such preset: use one of {}",
+                        ArmEnvConfig::PRESETS.join(", ")
+                    ),
+                )
+            })?;
+            serde_json::to_value(&preset).map_err(|e| bad(name, e.to_string()))?
+        }
+    };
     if let Some(path) = file {
         let text = std::fs::read_to_string(path).map_err(|e| bad(path, e.to_string()))?;
         let parsed = if Path::new(path).extension().is_some_and(|e| e == "json") {
@@ -64,12 +82,16 @@ fn scenario(file: Option<&str>, overrides: Option<&str>) -> Result<ArmEnvConfig,
     Ok(config)
 }
 
-/// The resolved scenario as JSON: the paper's preset, then `file`, then `overrides` (JSON), with
-/// the collision geometry named (`ArmEnvConfig::resolve_geometry`).
+/// The resolved scenario as JSON: the preset `preset` (default the paper's), then `file`, then
+/// `overrides` (JSON), with the collision geometry named (`ArmEnvConfig::resolve_geometry`).
 #[pyfunction]
-#[pyo3(signature = (file=None, overrides=None))]
-fn resolve_config(file: Option<&str>, overrides: Option<&str>) -> PyResult<String> {
-    let mut config = scenario(file, overrides).map_err(py_err)?;
+#[pyo3(signature = (file=None, overrides=None, preset=None))]
+fn resolve_config(
+    file: Option<&str>,
+    overrides: Option<&str>,
+    preset: Option<&str>,
+) -> PyResult<String> {
+    let mut config = scenario(preset, file, overrides).map_err(py_err)?;
     config.resolve_geometry();
     serde_json::to_string(&config).map_err(|e| PyValueError::new_err(e.to_string()))
 }
@@ -143,7 +165,7 @@ impl PyEnv {
     /// Builds the scene of `config_json` (`ArmEnvConfig` fields as JSON, see `resolve_config`).
     #[new]
     fn new(config_json: &str) -> PyResult<Self> {
-        let config = scenario(None, Some(config_json)).map_err(py_err)?;
+        let config = scenario(None, None, Some(config_json)).map_err(py_err)?;
         let env = ArmEnv::new(config).map_err(py_err)?;
         Ok(PyEnv {
             action: Vec::with_capacity(env.q().len()),
@@ -298,7 +320,7 @@ impl PyBatch {
     #[new]
     #[pyo3(signature = (config_json, num_envs, threads=0, same_step=false))]
     fn new(config_json: &str, num_envs: usize, threads: usize, same_step: bool) -> PyResult<Self> {
-        let config = scenario(None, Some(config_json)).map_err(py_err)?;
+        let config = scenario(None, None, Some(config_json)).map_err(py_err)?;
         let mode = if same_step {
             Autoreset::SameStep
         } else {

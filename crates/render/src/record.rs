@@ -111,7 +111,14 @@ impl RecordedEpisode {
                 .obstacles()
                 .iter()
                 .map(|(_, m)| {
-                    let (a, b) = (m.start_m, m.end_m);
+                    // the segment a back-and-forth sphere sweeps; a point for the others
+                    let (a, b) = match m.as_back_and_forth() {
+                        Some(m) => (m.start_m, m.end_m),
+                        None => {
+                            let p = veer_env::ObstacleMotion::position_at(m, 0.0);
+                            (p, p)
+                        }
+                    };
                     ([a.x, a.y, a.z], [b.x, b.y, b.z])
                 })
                 .collect(),

@@ -5,9 +5,10 @@ use nalgebra::Vector3;
 use veer_collision::{ObstacleMotion, Sphere};
 
 use super::ArmEnv;
-use crate::config::{PlanObstacles, ReferenceKind, ReferenceTarget};
+use crate::config::{GuidanceMode, PlanObstacles, Prediction, ReferenceKind, ReferenceTarget};
 use crate::error::Result;
 use crate::guidance::{Planning, Reference, swept_spheres};
+use crate::scene::SphereMotion;
 
 impl ArmEnv {
     pub(super) fn planning(&self) -> Planning<'_> {
@@ -22,12 +23,38 @@ impl ArmEnv {
         }
     }
 
+    /// Spheres covering every back-and-forth obstacle's segment (the others have none).
     pub(super) fn swept(&self) -> Vec<Sphere> {
         let mut s = Vec::new();
         for (r, m) in &self.motions {
-            swept_spheres(*r, m, &mut s);
+            if let Some(m) = m.as_back_and_forth() {
+                swept_spheres(*r, m, &mut s);
+            }
         }
         s
+    }
+
+    /// The spheres' motion as the planners know it at `t_s` (`guidance.prediction`): their
+    /// motion itself, or each going on at its current velocity.
+    pub(super) fn knowledge(&self, t_s: f64) -> Vec<(f64, SphereMotion)> {
+        match self.config.guidance.prediction {
+            Prediction::Known => self.motions.clone(),
+            Prediction::ConstantVelocity => self
+                .motions
+                .iter()
+                .map(|(r, m)| (*r, m.predicted_from(t_s)))
+                .collect(),
+        }
+    }
+
+    /// Whether the swept segments can be planned against: the motion is known and every
+    /// sphere goes back and forth.
+    fn sweepable(&self) -> bool {
+        self.config.guidance.prediction == Prediction::Known
+            && self
+                .motions
+                .iter()
+                .all(|(_, m)| m.as_back_and_forth().is_some())
     }
 
     pub(super) fn snapshot(&self, t_s: f64) -> Vec<Sphere> {
@@ -38,18 +65,28 @@ impl ArmEnv {
     }
 
     /// Computes (and keeps) a collision-free IK goal configuration for the target, against the
-    /// obstacles' swept segments when possible, else their positions at reset.
+    /// obstacles' swept segments when possible, else their positions now; for spheres whose
+    /// future is unknown, a goal they cover now is taken when no other is found.
     pub fn ik_goal(&mut self) -> Result<Vec<f64>> {
         if let Some(g) = &self.goal_q {
             return Ok(g.clone());
         }
-        let swept = self.swept();
-        let snap = self.snapshot(0.0);
+        let snap = self.snapshot(self.time_s());
         let mut rng = self.rng_plan.clone();
         let planning = self.planning();
-        let goal = planning
-            .goal_configuration(&self.target, &self.q, &[&swept], &mut rng)
-            .or_else(|_| planning.goal_configuration(&self.target, &self.q, &[&snap], &mut rng))?;
+        let goal = if self.sweepable() {
+            let swept = self.swept();
+            planning
+                .goal_configuration(&self.target, &self.q, &[&swept], &mut rng)
+                .or_else(|_| {
+                    planning.goal_configuration(&self.target, &self.q, &[&snap], &mut rng)
+                })?
+        } else {
+            // a family's spheres move on: a goal they cover now may be free later
+            planning
+                .goal_configuration(&self.target, &self.q, &[&snap], &mut rng)
+                .or_else(|_| planning.goal_configuration(&self.target, &self.q, &[], &mut rng))?
+        };
         self.rng_plan = rng;
         self.goal_q = Some(goal.clone());
         Ok(goal)
@@ -70,7 +107,7 @@ impl ArmEnv {
                 planning.plan_joint(&self.q, &goal, &spheres, 0.0, &mut rng)?
             }
             ReferenceKind::SpaceTime => {
-                planning.plan_spacetime(&self.q, 0.0, &goal, &self.motions, &mut rng)?
+                planning.plan_spacetime(&self.q, 0.0, &goal, &self.knowledge(0.0), &mut rng)?
             }
         };
         let reference = Reference::sample(
@@ -85,14 +122,21 @@ impl ArmEnv {
         Ok(reference)
     }
 
+    /// The reward's target at step `k` (`guidance.reference_target`).
     pub(super) fn current_target(&self, k: usize) -> Vector3<f64> {
-        if self.config.guidance.reference_target == ReferenceTarget::Waypoint {
-            return self
+        match self.config.guidance.reference_target {
+            ReferenceTarget::Waypoint => self
                 .waypoints
                 .get(self.waypoint)
                 .copied()
-                .unwrap_or(self.target);
+                .unwrap_or(self.target),
+            ReferenceTarget::Final => self.target,
+            ReferenceTarget::Timed => self.reference_point(k),
         }
+    }
+
+    /// The end effector on the reference at step `k`; the target after its end or without one.
+    pub(super) fn reference_point(&self, k: usize) -> Vector3<f64> {
         match &self.reference {
             Some(r) if k < r.end_step() => r.ee_at(k),
             _ => self.target,
@@ -177,9 +221,10 @@ impl ArmEnv {
         let mut blocked = false;
         let mut spheres = self.spheres.clone();
         let mut poses = self.poses.clone();
+        let knowledge = self.knowledge(self.time_s());
         for j in self.k..=(self.k + steps).min(reference.end_step()) {
             let t = j as f64 * dt;
-            for (s, (r, m)) in spheres.iter_mut().zip(&self.motions) {
+            for (s, (r, m)) in spheres.iter_mut().zip(&knowledge) {
                 *s = Sphere::new(m.position_at(t), *r);
             }
             self.robot.fk_unchecked(reference.q_at(j), &mut poses);
@@ -199,7 +244,7 @@ impl ArmEnv {
         let t0 = self.time_s();
         let planned = self
             .planning()
-            .plan_spacetime(&self.q, t0, &goal, &self.motions, &mut rng)
+            .plan_spacetime(&self.q, t0, &goal, &knowledge, &mut rng)
             .and_then(|traj| {
                 Reference::sample(
                     &traj,
@@ -213,6 +258,59 @@ impl ArmEnv {
         self.rng_plan = rng;
         if let Ok(r) = planned {
             self.reference = Some(r);
+        }
+    }
+
+    /// Periodic re-planning (`guidance.replan_period_s`): due when the last plan is that old.
+    pub(super) fn replan_due(&self) -> bool {
+        let g = &self.config.guidance;
+        g.replan_period_s > 0.0
+            && matches!(
+                g.mode,
+                GuidanceMode::Rrt | GuidanceMode::SpaceTime | GuidanceMode::Residual
+            )
+            && (self.k - self.planned_k) as f64 * self.config.dt_s >= g.replan_period_s - 1e-9
+    }
+
+    /// Plans again from the current state at the current time, against what the planners know
+    /// now: a joint-space plan against the spheres where they are, or a space-time plan
+    /// against their predicted motion; the goal configuration is kept unless the spheres now
+    /// cover it. A failed plan keeps the reference.
+    pub(super) fn replan_now(&mut self) {
+        self.planned_k = self.k;
+        self.summary.replans += 1;
+        let t0 = self.time_s();
+        let snap = self.snapshot(t0);
+        let mut rng = self.rng_plan.clone();
+        let planning = self.planning();
+        let goal = match &self.goal_q {
+            Some(g) if planning.is_valid(g, &snap) => Ok(g.clone()),
+            _ => planning.goal_configuration(&self.target, &self.q, &[&snap], &mut rng),
+        };
+        let planned = goal.and_then(|goal| {
+            let trajectory = match self.config.guidance.reference_kind() {
+                ReferenceKind::Rrt => planning.plan_joint(&self.q, &goal, &snap, t0, &mut rng),
+                ReferenceKind::SpaceTime => {
+                    planning.plan_spacetime(&self.q, t0, &goal, &self.knowledge(t0), &mut rng)
+                }
+            }?;
+            let r = Reference::sample(
+                &trajectory,
+                &self.space,
+                &self.robot,
+                self.ee_link,
+                self.config.dt_s,
+                self.config.max_steps,
+            )?;
+            Ok((goal, r))
+        });
+        self.rng_plan = rng;
+        match planned {
+            Ok((goal, r)) => {
+                self.goal_q = Some(goal);
+                self.reference = Some(r);
+            }
+            Err(_) => self.summary.replan_failures += 1,
         }
     }
 }

@@ -13,6 +13,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 use veer_collision::{BackAndForth, ModelOptions, ObstacleMotion, RobotCollisionModel, Sphere};
+
+use crate::safety::SafetyKind;
+use crate::scene::{SceneContext, SphereMotion};
 use veer_kinematics::Robot;
 use veer_rl::{BoxSpace, Environment, InfoMap, Step};
 use veer_rrt::JointSpace;
@@ -31,6 +34,7 @@ const STREAM_ACTION_NOISE: u64 = 2;
 const STREAM_EXPLORATION: u64 = 3;
 const STREAM_PLANNER: u64 = 4;
 const STREAM_EPISODES: u64 = 5;
+const STREAM_SCENE: u64 = 6;
 
 /// Most joints of a robot in residual mode (the tracker's command is a stack array).
 const MAX_RESIDUAL_DOF: usize = 16;
@@ -93,8 +97,15 @@ pub struct EpisodeSummary {
     pub ee_path_length_m: f64,
     /// Whether guidance produced a plan at reset (true when guidance is off).
     pub plan_ok: bool,
-    /// Re-plans made (replan mode).
+    /// Re-plans made (`replan` mode, or every `replan_period_s`).
     pub replans: usize,
+    /// Re-plans that failed (the reference was kept).
+    pub replan_failures: usize,
+    /// A family's scene met every condition of its draw (true for a fixed scene); false marks
+    /// an episode that may be unsolvable.
+    pub scene_ok: bool,
+    /// Draws the family's scene took (0 for a fixed scene).
+    pub scene_draws: usize,
 }
 
 /// The KUKA iiwa reaching a fixed target while spheres sweep across its way.
@@ -116,7 +127,9 @@ pub struct ArmEnv {
     obs_space: BoxSpace,
     act_space: BoxSpace,
     // Episode state.
-    motions: Vec<(f64, BackAndForth)>,
+    motions: Vec<(f64, SphereMotion)>,
+    /// The step of the last plan (periodic re-planning).
+    planned_k: usize,
     q: Vec<f64>,
     k: usize,
     ee: Vector3<f64>,
@@ -139,6 +152,8 @@ pub struct ArmEnv {
     poses: Vec<Isometry3<f64>>,
     spheres: Vec<Sphere>,
     dists: Vec<f64>,
+    /// Sphere indices, nearest to the arm first (the `dynamic` observation).
+    order: Vec<usize>,
     obs: Vec<f32>,
 }
 
@@ -217,7 +232,9 @@ impl ArmEnv {
             &ModelOptions::with_geometry(config.resolved_geometry()),
         )?;
         check_start(&config, &robot, &model)?;
-        check_reach(&config, &robot, ee_link)?;
+        if config.family.is_none() {
+            check_reach(&config, &robot, ee_link)?;
+        }
         let lower = robot.lower_limits();
         let upper = robot.upper_limits();
         let bounded = |v: &[f64], d: f64| {
@@ -235,12 +252,26 @@ impl ArmEnv {
         let mut obs_hi: Vec<f32> = hi.iter().map(|v| *v as f32).collect();
         obs_lo.push(0.0);
         obs_hi.push(1.0);
-        let extra = match config.observation {
-            ObservationMode::Paper => 3 * n_obs,
-            ObservationMode::Extended => 6 * n_obs + 9,
-        };
-        obs_lo.extend(std::iter::repeat_n(-10.0, extra));
-        obs_hi.extend(std::iter::repeat_n(10.0, extra));
+        if config.observation == ObservationMode::Dynamic {
+            // no time in this observation; mask slots are in [0, 1]
+            obs_lo.pop();
+            obs_hi.pop();
+            obs_lo.extend(std::iter::repeat_n(-10.0, 6));
+            obs_hi.extend(std::iter::repeat_n(10.0, 6));
+            for _ in 0..config.sphere_slots() {
+                obs_lo.push(0.0);
+                obs_hi.push(1.0);
+                obs_lo.extend(std::iter::repeat_n(-10.0, 6));
+                obs_hi.extend(std::iter::repeat_n(10.0, 6));
+            }
+        } else {
+            let extra = match config.observation {
+                ObservationMode::Extended => 6 * n_obs + 9,
+                _ => 3 * n_obs,
+            };
+            obs_lo.extend(std::iter::repeat_n(-10.0, extra));
+            obs_hi.extend(std::iter::repeat_n(10.0, extra));
+        }
         let obs_space = BoxSpace::new(obs_lo, obs_hi).map_err(|e| EnvError::InvalidConfig {
             field: "observation",
             reason: e.to_string(),
@@ -253,6 +284,7 @@ impl ArmEnv {
         Ok(ArmEnv {
             q: config.start_q_rad.clone(),
             motions: Vec::new(),
+            planned_k: 0,
             k: 0,
             ee: Vector3::zeros(),
             reference: None,
@@ -283,7 +315,8 @@ impl ArmEnv {
             poses: vec![Isometry3::identity(); robot.num_links()],
             spheres: vec![Sphere::new(Point3::origin(), 0.0); n_obs],
             dists: vec![0.0; n_obs],
-            obs: Vec::with_capacity(obs_space_dim(dof, n_obs, config.observation)),
+            order: Vec::new(),
+            obs: Vec::with_capacity(obs_space_dim(dof, &config)),
             obs_space,
             act_space,
             rates: model.displacement_rates(&robot),
@@ -377,12 +410,21 @@ impl ArmEnv {
     }
 
     /// The obstacles of this episode: radius (m) and motion (phase applied).
-    pub fn obstacles(&self) -> &[(f64, BackAndForth)] {
+    pub fn obstacles(&self) -> &[(f64, SphereMotion)] {
         &self.motions
     }
 
-    /// Starts an episode. `Some(seed)` reseeds every random stream (obstacle phase, eq. 3 noise,
-    /// eq. 10 noise, planner); `None` draws the next seed from the current streams.
+    /// The obstacles' velocities at time `t_s` of this episode, m/s.
+    pub fn obstacle_velocities_at(&self, t_s: f64) -> Vec<Vector3<f64>> {
+        self.motions
+            .iter()
+            .map(|(_, m)| m.velocity_at(t_s))
+            .collect()
+    }
+
+    /// Starts an episode. `Some(seed)` reseeds every random stream (obstacle phase or a
+    /// family's scene, eq. 3 noise, eq. 10 noise, planner); `None` draws the next seed from the
+    /// current streams.
     pub fn reset_episode(&mut self, seed: Option<u64>) -> Result<&[f32]> {
         let seed = seed.unwrap_or_else(|| self.rng_episodes.random());
         let mut rng_phase = stream(seed, STREAM_PHASE);
@@ -405,25 +447,52 @@ impl ArmEnv {
             .map(|o| {
                 (
                     o.radius_m,
-                    BackAndForth {
+                    SphereMotion::BackAndForth(BackAndForth {
                         start_m: Point3::from(o.start_m),
                         end_m: Point3::from(o.end_m),
                         speed_mps: o.speed_mps,
                         phase: (o.phase + common).rem_euclid(1.0),
-                    },
+                    }),
                 )
             })
             .collect();
         self.q.copy_from_slice(&self.config.start_q_rad);
-        self.k = 0;
-        self.goal_q = None;
-        self.reference = None;
-        self.outcome = Outcome::Running;
         self.summary = EpisodeSummary {
             min_distance_m: f64::INFINITY,
             plan_ok: true,
+            scene_ok: true,
             ..EpisodeSummary::default()
         };
+        if let Some(family) = &self.config.family {
+            let ik = veer_kinematics::IkConfig {
+                tolerance_m: family.target_tolerance_m,
+                ..self.config.guidance.ik.clone()
+            };
+            let cx = SceneContext {
+                robot: &self.robot,
+                model: &self.model,
+                ee_link: self.ee_link,
+                ik: &ik,
+                start_q_rad: &self.config.start_q_rad,
+                horizon_s: self.config.max_steps as f64 * self.config.dt_s,
+                margin_m: self.config.collision_margin_m,
+            };
+            let scene = family.draw(&cx, &mut stream(seed, STREAM_SCENE));
+            self.q.copy_from_slice(&scene.start_q_rad);
+            self.target = scene.target_m.coords;
+            self.motions = scene.spheres;
+            self.summary.scene_ok = scene.ok;
+            self.summary.scene_draws = scene.draws;
+        }
+        let n = self.motions.len();
+        self.spheres.resize(n, Sphere::new(Point3::origin(), 0.0));
+        self.dists.resize(n, 0.0);
+        self.info.obstacle_distances_m.resize(n, 0.0);
+        self.k = 0;
+        self.planned_k = 0;
+        self.goal_q = None;
+        self.reference = None;
+        self.outcome = Outcome::Running;
         if self.config.guidance.mode != GuidanceMode::None {
             match self.plan() {
                 Ok(r) => self.reference = Some(r),
@@ -470,6 +539,10 @@ impl ArmEnv {
     fn write_obs(&mut self) {
         self.obs.clear();
         self.obs.extend(self.q.iter().map(|v| *v as f32));
+        if self.config.observation == ObservationMode::Dynamic {
+            self.write_dynamic_obs();
+            return;
+        }
         self.obs
             .push((self.k as f64 / self.config.max_steps as f64) as f32);
         for s in &self.spheres {
@@ -485,6 +558,32 @@ impl ArmEnv {
             for (_, m) in &self.motions {
                 let v = (m.position_at(t + h) - m.position_at(t - h)) / (2.0 * h);
                 self.obs.extend(v.iter().map(|x| *x as f32));
+            }
+        }
+    }
+
+    /// The `dynamic` observation after `q`: the target, the reference's next point, then the
+    /// sphere slots, nearest to the arm first (mask, centre, velocity; zeros when empty).
+    fn write_dynamic_obs(&mut self) {
+        self.obs.extend(self.target.iter().map(|v| *v as f32));
+        let next = self.reference_point(self.k + 1);
+        self.obs.extend(next.iter().map(|v| *v as f32));
+        self.order.clear();
+        self.order.extend(0..self.motions.len());
+        let d = &self.dists;
+        self.order
+            .sort_by(|&a, &b| d[a].total_cmp(&d[b]).then(a.cmp(&b)));
+        let t = self.time_s();
+        for slot in 0..self.config.sphere_slots() {
+            match self.order.get(slot) {
+                Some(&i) => {
+                    self.obs.push(1.0);
+                    self.obs
+                        .extend(self.spheres[i].center_m.iter().map(|v| *v as f32));
+                    let v = self.motions[i].1.velocity_at(t);
+                    self.obs.extend(v.iter().map(|x| *x as f32));
+                }
+                None => self.obs.extend([0.0f32; 7]),
             }
         }
     }
@@ -533,6 +632,15 @@ impl ArmEnv {
             };
             let a_hat = (a as f64).clamp(-1.0, 1.0) * c.action.scale + noise;
             self.info.a_hat[i] = a_hat * unit + track.get(i).copied().unwrap_or(0.0);
+        }
+        if c.safety.kind != SafetyKind::None {
+            let mut cmd = std::mem::take(&mut self.info.a_hat);
+            let full = c.action.scale * c.action.radps_per_unit;
+            let filtered = c.safety.filter(self, &mut cmd, full);
+            self.info.a_hat = cmd;
+            filtered?;
+        }
+        for i in 0..dof {
             self.q[i] = (self.q[i] + self.info.a_hat[i] * dt).clamp(self.lower[i], self.upper[i]);
         }
         self.k += 1;
@@ -547,6 +655,8 @@ impl ArmEnv {
         );
         if self.config.guidance.mode == GuidanceMode::Replan {
             self.maybe_replan();
+        } else if self.replan_due() {
+            self.replan_now();
         }
         self.advance_waypoint();
         let c = &self.config;
@@ -619,12 +729,13 @@ impl ArmEnv {
     }
 }
 
-fn obs_space_dim(dof: usize, n_obs: usize, mode: ObservationMode) -> usize {
-    dof + 1
-        + match mode {
-            ObservationMode::Paper => 3 * n_obs,
-            ObservationMode::Extended => 6 * n_obs + 9,
-        }
+fn obs_space_dim(dof: usize, config: &ArmEnvConfig) -> usize {
+    let n = config.obstacles.len();
+    match config.observation {
+        ObservationMode::Paper => dof + 1 + 3 * n,
+        ObservationMode::Extended => dof + 1 + 6 * n + 9,
+        ObservationMode::Dynamic => dof + 6 + 7 * config.sphere_slots(),
+    }
 }
 
 impl Environment for ArmEnv {
@@ -663,6 +774,7 @@ impl Environment for ArmEnv {
             ("ee_path_length_m".to_string(), s.ee_path_length_m),
             ("plan_ok".to_string(), b(s.plan_ok)),
             ("replans".to_string(), s.replans as f64),
+            ("scene_ok".to_string(), b(s.scene_ok)),
         ])
     }
 

@@ -2,10 +2,11 @@
 //! state's clearances already answer.
 
 use nalgebra::Isometry3;
-use veer_collision::{BackAndForth, DECIDE_EPS_M, ObstacleMotion, Sphere, SphereSet};
+use veer_collision::{DECIDE_EPS_M, ObstacleMotion, Sphere, SphereSet};
 use veer_rrt::{StateValidityChecker, TimedValidityChecker};
 
 use super::Planning;
+use crate::scene::SphereMotion;
 
 /// States whose clearance certificates [`CertifiedChecker`] keeps.
 const CERTIFICATES: usize = 16;
@@ -33,7 +34,7 @@ const CERTIFICATE_EPS_M: f64 = 2.0 * DECIDE_EPS_M;
 pub(crate) struct CertifiedChecker<'a, 'p> {
     planning: &'a Planning<'p>,
     /// The moving obstacles (space-time checks), or none (the spheres of `set` stay).
-    obstacles: Option<&'a [(f64, BackAndForth)]>,
+    obstacles: Option<&'a [(f64, SphereMotion)]>,
     set: SphereSet,
     spheres: Vec<Sphere>,
     poses: Vec<Isometry3<f64>>,
@@ -69,7 +70,7 @@ impl<'a, 'p> CertifiedChecker<'a, 'p> {
     pub(super) fn new(
         planning: &'a Planning<'p>,
         spheres: &[Sphere],
-        obstacles: Option<&'a [(f64, BackAndForth)]>,
+        obstacles: Option<&'a [(f64, SphereMotion)]>,
     ) -> Self {
         let links = planning.model.active_links().to_vec();
         let dof = planning.robot.dof();

@@ -17,6 +17,7 @@ use veer_rrt::{
 
 use crate::config::GuidanceConfig;
 use crate::error::{EnvError, Result};
+use crate::scene::SphereMotion;
 
 /// A reference sampled at every control step: joint values and the end effector's position.
 #[derive(Debug, Clone, PartialEq)]
@@ -116,6 +117,12 @@ impl Planning<'_> {
             .clear_of_unchecked(poses, set, self.threshold_m, None)
     }
 
+    /// Whether `q` keeps the threshold from every sphere of `spheres`.
+    pub fn is_valid(&self, q: &[f64], spheres: &[Sphere]) -> bool {
+        let mut poses = vec![Isometry3::identity(); self.robot.num_links()];
+        self.valid(q, &SphereSet::new(spheres), &mut poses)
+    }
+
     /// A goal configuration: IK of `target`, collision-free against every sphere set in `avoid`.
     pub fn goal_configuration(
         &self,
@@ -197,7 +204,7 @@ impl Planning<'_> {
         start: &[f64],
         t0_s: f64,
         goal: &[f64],
-        obstacles: &[(f64, BackAndForth)],
+        obstacles: &[(f64, SphereMotion)],
         rng: &mut impl Rng,
     ) -> Result<Trajectory> {
         let spheres = vec![Sphere::new(Point3::origin(), 0.0); obstacles.len()];
@@ -239,7 +246,7 @@ mod tests {
         space: JointSpace,
         config: GuidanceConfig,
         rates: Vec<f64>,
-        obstacles: Vec<(f64, BackAndForth)>,
+        obstacles: Vec<(f64, SphereMotion)>,
     }
 
     impl Scene {
@@ -258,7 +265,7 @@ mod tests {
                         speed_mps: o.speed_mps,
                         phase,
                     };
-                    (o.radius_m, m)
+                    (o.radius_m, SphereMotion::BackAndForth(m))
                 })
                 .collect();
             Scene {
@@ -324,7 +331,7 @@ mod tests {
             let planning = scene.planning();
             let mut swept = Vec::new();
             for (r, m) in &scene.obstacles {
-                swept_spheres(*r, m, &mut swept);
+                swept_spheres(*r, m.as_back_and_forth().unwrap(), &mut swept);
             }
             let snapshot: Vec<Sphere> = scene
                 .obstacles

@@ -60,9 +60,13 @@ enum Command {
         threads: Option<usize>,
         /// A named configuration of the paper's architecture, applied over --config: fixedref,
         /// potential, waypoint, tuned, extended, demo, demo_bc, demo_bc_fixedref,
-        /// demo_bc_fixedref_potential, demo_bcq_fixedref, demo_bcheavy_fixedref.
+        /// demo_bc_fixedref_potential, demo_bcq_fixedref, demo_bcheavy_fixedref, demo_bc_cbf.
         #[arg(long)]
         variant: Option<String>,
+        /// The scene: a preset (paper, dynamic) or a scenario file (fields of ArmEnvConfig); it
+        /// replaces the environment of --config.
+        #[arg(long)]
+        scenario: Option<String>,
     },
     /// Evaluate a run's model and print JSON (success, collision and time-out rates, mean return, mean path length).
     #[command(allow_negative_numbers = true)]
@@ -76,6 +80,32 @@ enum Command {
         /// Seed of the first episode (default: the run's evaluation seed).
         #[arg(long)]
         seed: Option<u64>,
+        /// Another scene for the policy: a preset (paper, dynamic) or a scenario file, with
+        /// the policy's own observation, action, reward and guidance (more spheres than it
+        /// observes fill its slots nearest first); refused when the layouts differ.
+        #[arg(long)]
+        scenario: Option<String>,
+    },
+    /// Evaluate the controllers a roboticist would pick instead of learning (straight line,
+    /// plan once, re-plan, space-time on predictions, re-plan behind a potential field or a
+    /// control barrier) on a scene's episodes; writes DIR/baselines.json and prints it.
+    #[command(allow_negative_numbers = true)]
+    Baselines {
+        /// The scene: a preset (paper, dynamic) or a scenario file.
+        #[arg(long, default_value = "dynamic")]
+        scenario: String,
+        /// Episodes per baseline.
+        #[arg(long, default_value_t = 200)]
+        episodes: usize,
+        /// Seed of the first episode (default 1000000, the runs' evaluation seed).
+        #[arg(long, default_value_t = 1_000_000)]
+        seed: u64,
+        /// Only these baselines, comma-separated (default all).
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
+        /// The folder for baselines.json (a comparison's folder adds the rows to its report).
+        #[arg(long, default_value = "runs")]
+        out: PathBuf,
     },
     /// Train the paper's four scenarios (and extra guidance modes) over seeds, in parallel, then report.
     #[command(allow_negative_numbers = true)]
@@ -108,6 +138,13 @@ enum Command {
         /// A TOML base configuration for every run.
         #[arg(long)]
         config: Option<PathBuf>,
+        /// The scene of every run: a preset (paper, dynamic) or a scenario file.
+        #[arg(long)]
+        scenario: Option<String>,
+        /// Also evaluate the baselines without learning on this many of the runs' evaluation
+        /// episodes (0: none), as rows of the report.
+        #[arg(long, default_value_t = 0)]
+        baselines: usize,
     },
     /// Why a policy arrives or hovers, as JSON: with --run, the run's critic at the start state
     /// against its policy's discounted returns and behaviour; always, what scripted policies
@@ -227,8 +264,12 @@ fn run(cli: Cli) -> Result<()> {
             resume,
             threads,
             variant,
+            scenario,
         } => {
             let mut c = base_config(config.as_deref())?;
+            if let Some(s) = &scenario {
+                c.with_scene(s)?;
+            }
             if let Some(v) = variant {
                 veer_experiments::apply_variant(&mut c, &v)?;
             }
@@ -264,11 +305,12 @@ fn run(cli: Cli) -> Result<()> {
             run,
             episodes,
             seed,
+            scenario,
         } => {
             if episodes == 0 {
                 bail!("--episodes must be at least 1");
             }
-            let stats = evaluate_run(&run, episodes, seed)
+            let stats = evaluate_run(&run, episodes, seed, scenario.as_deref())
                 .with_context(|| format!("evaluating {}", run.display()))?;
             out!("{}", serde_json::to_string_pretty(&stats)?);
         }
@@ -282,8 +324,13 @@ fn run(cli: Cli) -> Result<()> {
             scenarios,
             extra_guidance,
             config,
+            scenario,
+            baselines,
         } => {
             let mut base = base_config(config.as_deref())?;
+            if let Some(s) = &scenario {
+                base.with_scene(s)?;
+            }
             if let Some(n) = steps {
                 base.total_steps = n;
             }
@@ -320,6 +367,16 @@ fn run(cli: Cli) -> Result<()> {
                 }
             };
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            if baselines > 0 {
+                let scene = base.clone().resolved()?.env;
+                let rows = veer_experiments::baselines::write_baselines(
+                    &out,
+                    &scene,
+                    baselines,
+                    base.eval_seed,
+                )?;
+                out!("{} baselines evaluated on {baselines} episodes", rows.len());
+            }
             let (runs, report) = compare(&CompareOptions {
                 scenarios: list,
                 seeds,
@@ -344,6 +401,42 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
             out!("report {}", report.report.display());
+        }
+        Command::Baselines {
+            scenario,
+            episodes,
+            seed,
+            only,
+            out,
+        } => {
+            if episodes == 0 {
+                bail!("--episodes must be at least 1");
+            }
+            let scene = veer_env::ArmEnvConfig::from_name_or_file(&scenario)?;
+            let names: Vec<String> = if only.is_empty() {
+                veer_experiments::baselines::BASELINES
+                    .iter()
+                    .map(|(n, _)| n.to_string())
+                    .collect()
+            } else {
+                only
+            };
+            let bar = indicatif::ProgressBar::new(names.len() as u64);
+            let mut rows = Vec::new();
+            for n in &names {
+                bar.set_message(n.clone());
+                rows.push(veer_experiments::baselines::evaluate_baseline(
+                    n, &scene, episodes, seed,
+                )?);
+                bar.inc(1);
+            }
+            bar.finish_and_clear();
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            veer_rl::checkpoint::write_json(
+                &out.join(veer_experiments::baselines::BASELINES_JSON),
+                &rows,
+            )?;
+            out!("{}", serde_json::to_string_pretty(&rows)?);
         }
         Command::Diagnose {
             run,

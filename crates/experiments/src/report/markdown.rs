@@ -51,6 +51,32 @@ pub(super) fn markdown(
             paper_success(&r.scenario)
         );
     }
+    if let Ok(Some(baselines)) = crate::baselines::read_baselines(dir) {
+        let _ = writeln!(s, "\n## Baselines without learning (the same episodes)\n");
+        let _ = writeln!(
+            s,
+            "| baseline | episodes | success (95% interval) | collision | time-out | time to target (s) | compute per step (mean, p99) | steps over the period |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+        for b in &baselines {
+            let e = &b.stats;
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} ({}–{}) | {} | {} | {:.2} | {:.0} µs, {:.0} µs | {} |",
+                b.name,
+                e.episodes,
+                pct(e.success_rate),
+                pct(e.success_ci95[0]),
+                pct(e.success_ci95[1]),
+                pct(e.collision_rate),
+                pct(e.timeout_rate),
+                e.mean_time_to_target_s,
+                b.mean_step_us,
+                b.p99_step_us,
+                b.steps_over_period
+            );
+        }
+    }
     let _ = writeln!(s, "\n## Runs\n");
     let _ = writeln!(
         s,

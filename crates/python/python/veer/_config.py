@@ -15,6 +15,7 @@ PathLike = Union[str, "os.PathLike[str]"]
 def resolve_config(
     config: Optional[Mapping[str, Any]] = None,
     *,
+    scenario: Optional[str] = None,
     config_file: Optional[PathLike] = None,
     guidance: Optional[str] = None,
     observation: Optional[str] = None,
@@ -22,7 +23,9 @@ def resolve_config(
 ) -> dict:
     """Returns the full scenario (every ``ArmEnvConfig`` field) as a dict.
 
-    Starts from the paper's preset, then applies ``config_file`` (TOML or JSON), then ``config``
+    Starts from the preset ``scenario`` (``"paper"``, the default, or ``"dynamic"``: random
+    targets and spheres on paths no plan foresees), then applies ``config_file`` (TOML or JSON),
+    then ``config``
     (a dict of the same fields; nested tables are merged field by field), then the shortcuts
     ``guidance`` (``"none"``, ``"rrt"``, ``"space_time"``, ``"replan"``, ``"residual"``) and
     ``observation`` (``"paper"`` or ``"extended"``) and ``geometry`` (``"fitted"``,
@@ -39,7 +42,9 @@ def resolve_config(
     if geometry is not None:
         overrides["geometry"] = str(geometry)
     path = None if config_file is None else os.fspath(config_file)
-    return json.loads(_veer.resolve_config(path, json.dumps(overrides, allow_nan=False)))
+    return json.loads(
+        _veer.resolve_config(path, json.dumps(overrides, allow_nan=False), scenario)
+    )
 
 
 def _check_finite(value: Any, field: str) -> None:

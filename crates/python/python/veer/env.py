@@ -23,7 +23,8 @@ class KukaDynamicObstaclesEnv(gym.Env):
     has every reward term (``reward_position``, ... ``reward_success``; they sum to the reward),
     the distances, ``success``/``is_success`` and ``collision``.
 
-    The scenario is the paper's preset changed by ``config_file`` (TOML or JSON), then by
+    The scenario is the preset ``scenario`` (``"paper"``, the default, or ``"dynamic"``) changed by
+    ``config_file`` (TOML or JSON), then by
     ``config`` (a dict of ``ArmEnvConfig`` fields), then by ``guidance``, ``observation`` and ``geometry``; see
     :func:`veer.resolve_config`. A bad field or action raises ``ValueError``.
     """
@@ -34,6 +35,7 @@ class KukaDynamicObstaclesEnv(gym.Env):
         self,
         config: Optional[Mapping[str, Any]] = None,
         *,
+        scenario: Optional[str] = None,
         config_file: Optional[PathLike] = None,
         guidance: Optional[str] = None,
         observation: Optional[str] = None,
@@ -45,7 +47,12 @@ class KukaDynamicObstaclesEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.config = resolve_config(
-            config, config_file=config_file, guidance=guidance, observation=observation, geometry=geometry
+            config,
+            scenario=scenario,
+            config_file=config_file,
+            guidance=guidance,
+            observation=observation,
+            geometry=geometry,
         )
         self._env = _veer.Env(json.dumps(self.config))
         obs_lo, obs_hi, act_lo, act_hi = self._env.bounds()

@@ -29,6 +29,7 @@ class VeerVecEnv(VecEnv):
         num_envs: int = 1,
         config: Optional[Mapping[str, Any]] = None,
         *,
+        scenario: Optional[str] = None,
         config_file: Optional[PathLike] = None,
         guidance: Optional[str] = None,
         observation: Optional[str] = None,
@@ -36,7 +37,12 @@ class VeerVecEnv(VecEnv):
         threads: int = 0,
     ):
         self.config = resolve_config(
-            config, config_file=config_file, guidance=guidance, observation=observation, geometry=geometry
+            config,
+            scenario=scenario,
+            config_file=config_file,
+            guidance=guidance,
+            observation=observation,
+            geometry=geometry,
         )
         self._core = BatchCore(self.config, num_envs, threads, same_step=True)
         one = KukaDynamicObstaclesEnv(self.config)

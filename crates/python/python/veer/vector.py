@@ -75,6 +75,7 @@ class KukaDynamicObstaclesVectorEnv(gym.vector.VectorEnv):
         num_envs: int = 1,
         config: Optional[Mapping[str, Any]] = None,
         *,
+        scenario: Optional[str] = None,
         config_file: Optional[PathLike] = None,
         guidance: Optional[str] = None,
         observation: Optional[str] = None,
@@ -89,7 +90,12 @@ class KukaDynamicObstaclesVectorEnv(gym.vector.VectorEnv):
         if mode == AutoresetMode.DISABLED:
             raise ValueError("autoreset_mode must be NEXT_STEP or SAME_STEP")
         self.config = resolve_config(
-            config, config_file=config_file, guidance=guidance, observation=observation, geometry=geometry
+            config,
+            scenario=scenario,
+            config_file=config_file,
+            guidance=guidance,
+            observation=observation,
+            geometry=geometry,
         )
         self._core = BatchCore(self.config, num_envs, threads, mode == AutoresetMode.SAME_STEP)
         self.num_envs = self._core.num_envs

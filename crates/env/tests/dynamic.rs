@@ -1,0 +1,232 @@
+//! The `dynamic` family: scenes drawn fairly from the episode's seed, an observation of what a
+//! policy needs, planners that see only the present, and a scene planning once cannot solve.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use veer_env::{
+    ArmEnv, ArmEnvConfig, EnvError, GuidanceMode, ObservationMode, ObstacleMotion, PlanObstacles,
+    Prediction, SafetyConfig, SafetyKind, SceneFamily, ScriptedPolicy, SphereMotion,
+};
+use veer_kinematics::nalgebra::Point3;
+
+fn dynamic(mode: GuidanceMode) -> ArmEnv {
+    ArmEnv::new(ArmEnvConfig::dynamic().with_guidance(mode)).unwrap()
+}
+
+fn inside(p: &Point3<f64>, lo: &[f64; 3], hi: &[f64; 3]) -> bool {
+    (0..3).all(|k| p[k] >= lo[k] - 1e-12 && p[k] <= hi[k] + 1e-12)
+}
+
+#[test]
+fn scenes_are_drawn_fairly_from_the_seed() {
+    let f = SceneFamily::default();
+    let mut env = dynamic(GuidanceMode::None);
+    let start_ee = {
+        env.reset_episode(Some(0)).unwrap();
+        env.ee_m()
+    };
+    let mut counts = [0usize; 5];
+    for seed in 0..100u64 {
+        env.reset_episode(Some(seed)).unwrap();
+        assert!(env.summary().scene_ok, "seed {seed}");
+        let target = Point3::from(env.target_m());
+        assert!(
+            inside(&target, &f.target_min_m, &f.target_max_m),
+            "{target}"
+        );
+        assert!((env.target_m() - start_ee).norm() >= f.min_target_distance_m);
+        // reachable: an inverse-kinematics solution of our own within the success radius
+        let robot = env.robot();
+        let ik = robot.ik_position(
+            env.ee_link(),
+            &target,
+            env.q(),
+            &veer_kinematics::IkConfig::default(),
+            &mut ChaCha8Rng::seed_from_u64(seed),
+        );
+        assert!(ik.is_ok(), "seed {seed}: {target} unreachable");
+        let n = env.obstacles().len();
+        assert!((f.spheres[0]..=f.spheres[1]).contains(&n));
+        counts[n] += 1;
+        for (&d, (r, m)) in env.info().obstacle_distances_m.iter().zip(env.obstacles()) {
+            assert!((f.radius_m[0]..=f.radius_m[1]).contains(r));
+            assert!(
+                d >= env.config().collision_margin_m + f.start_clearance_m,
+                "{d}"
+            );
+            let SphereMotion::Waypoints(w) = m else {
+                panic!("a family sphere moves between waypoints")
+            };
+            assert!(
+                w.points_m
+                    .iter()
+                    .all(|p| inside(p, &f.sphere_min_m, &f.sphere_max_m))
+            );
+            let speed = m.max_speed_mps();
+            assert!((f.speed_mps[0] - 1e-9..=f.speed_mps[1] + 1e-9).contains(&speed));
+            assert!(
+                *w.times_s.last().unwrap() >= 300.0 / 24.0,
+                "the path covers the episode"
+            );
+            // it turns: not a constant-velocity path
+            assert!(w.points_m.len() > 2);
+        }
+    }
+    assert!(counts[1..].iter().all(|&c| c > 10), "{counts:?}");
+    // the same seed draws the same scene; another seed another
+    env.reset_episode(Some(7)).unwrap();
+    let a = (env.target_m(), env.obstacles().to_vec());
+    env.reset_episode(Some(8)).unwrap();
+    assert_ne!(a.0, env.target_m());
+    env.reset_episode(Some(7)).unwrap();
+    assert_eq!(a, (env.target_m(), env.obstacles().to_vec()));
+}
+
+#[test]
+fn the_observation_holds_the_target_the_reference_and_the_nearest_spheres_first() {
+    let mut env = dynamic(GuidanceMode::Rrt);
+    let slots = ArmEnvConfig::dynamic().sphere_slots();
+    assert_eq!(slots, 4);
+    assert_eq!(
+        veer_env::Environment::observation_space(&env).dim(),
+        7 + 3 + 3 + 7 * slots
+    );
+    for seed in 0..20u64 {
+        env.reset_episode(Some(seed)).unwrap();
+        for _ in 0..10 {
+            env.step_in_place(&[0.1; 7]).unwrap();
+            if env.outcome() != veer_env::Outcome::Running {
+                break;
+            }
+        }
+        let o = env.observation().to_vec();
+        let t = env.target_m();
+        assert_eq!(&o[7..10], &[t.x as f32, t.y as f32, t.z as f32]);
+        let k = env.step_index() + 1;
+        let next = match env.reference() {
+            Some(r) if k < r.end_step() => r.ee_at(k),
+            _ => t,
+        };
+        assert_eq!(&o[10..13], &[next.x as f32, next.y as f32, next.z as f32]);
+        let d = &env.info().obstacle_distances_m;
+        let n = d.len();
+        let mut sorted: Vec<usize> = (0..n).collect();
+        sorted.sort_by(|&a, &b| d[a].total_cmp(&d[b]));
+        let time = env.time_s();
+        for slot in 0..slots {
+            let s = &o[13 + 7 * slot..13 + 7 * (slot + 1)];
+            if slot >= n {
+                assert_eq!(s, &[0.0; 7]);
+                continue;
+            }
+            let (_, m) = &env.obstacles()[sorted[slot]];
+            let (c, v) = (m.position_at(time), m.velocity_at(time));
+            assert_eq!(s[0], 1.0);
+            assert_eq!(&s[1..4], &[c.x as f32, c.y as f32, c.z as f32]);
+            assert_eq!(&s[4..7], &[v.x as f32, v.y as f32, v.z as f32]);
+        }
+    }
+}
+
+#[test]
+fn planners_may_know_only_the_present() {
+    let bad = |edit: fn(&mut ArmEnvConfig), field: &str| {
+        let mut c = ArmEnvConfig::dynamic().with_guidance(GuidanceMode::Rrt);
+        edit(&mut c);
+        match c.validate() {
+            Err(EnvError::InvalidConfig { field: f, .. }) => assert_eq!(f, field),
+            other => panic!("{field}: {other:?}"),
+        }
+    };
+    bad(
+        |c| c.guidance.prediction = Prediction::Known,
+        "guidance.prediction",
+    );
+    bad(
+        |c| c.guidance.plan_obstacles = PlanObstacles::Swept,
+        "guidance.plan_obstacles",
+    );
+    bad(|c| c.observation = ObservationMode::Paper, "observation");
+    bad(
+        |c| c.family.as_mut().unwrap().spheres = [3, 2],
+        "family.spheres",
+    );
+    bad(
+        |c| c.family.as_mut().unwrap().target_min_m = [1.0, 0.0, 0.0],
+        "family.target_min_m",
+    );
+}
+
+#[test]
+fn the_reference_is_re_planned_from_the_present_every_period() {
+    let mut env = dynamic(GuidanceMode::Rrt);
+    env.reset_episode(Some(3)).unwrap();
+    let period = (0.25f64 * 24.0).round() as usize;
+    let mut last = None;
+    for k in 1..=4 * period {
+        env.step_in_place(&[0.0; 7]).unwrap();
+        if env.outcome() != veer_env::Outcome::Running {
+            break;
+        }
+        if k % period == 0 {
+            // a fresh plan starts where the arm is now
+            let r = env.reference().expect("a plan");
+            let at = r.q_at(k);
+            let q = env.q();
+            assert!(
+                at.iter().zip(q).all(|(a, b)| (a - b).abs() < 1e-9),
+                "step {k}"
+            );
+            last = Some(k);
+        }
+    }
+    assert!(env.summary().replans >= 3, "{:?}", env.summary());
+    assert!(last.is_some());
+}
+
+/// (successes, collisions) of `policy` over `episodes` seeded episodes of the family.
+fn outcomes(mode: GuidanceMode, period: f64, policy: ScriptedPolicy, episodes: u64) -> (u32, u32) {
+    let mut c = ArmEnvConfig::dynamic().with_guidance(mode);
+    c.guidance.replan_period_s = period;
+    let mut env = ArmEnv::new(c).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let (mut s, mut k) = (0, 0);
+    let mut a = [0.0f32; 7];
+    for seed in 0..episodes {
+        env.reset_episode(Some(500 + seed)).unwrap();
+        loop {
+            policy.act(&mut env, &mut rng, &mut a).unwrap();
+            let (_, term, trunc) = env.step_in_place(&a).unwrap();
+            if term || trunc {
+                break;
+            }
+        }
+        match env.outcome() {
+            veer_env::Outcome::Success => s += 1,
+            veer_env::Outcome::Collision => k += 1,
+            _ => {}
+        }
+    }
+    (s, k)
+}
+
+#[test]
+fn planning_once_cannot_solve_the_family_and_a_barrier_avoids_what_tracking_meets() {
+    let n = 40;
+    let (once, once_hit) = outcomes(GuidanceMode::Rrt, 0.0, ScriptedPolicy::Reference, n);
+    assert!(
+        once < 24,
+        "planning once and tracking succeeds in {once} of {n}"
+    );
+    assert!(once_hit > n as u32 / 3, "{once_hit} collisions");
+    let cbf = ScriptedPolicy::SafeReference(SafetyConfig {
+        kind: SafetyKind::Cbf,
+        ..SafetyConfig::default()
+    });
+    let (_, barrier_hit) = outcomes(GuidanceMode::Rrt, 0.25, cbf, n);
+    let (_, replan_hit) = outcomes(GuidanceMode::Rrt, 0.25, ScriptedPolicy::Reference, n);
+    assert!(
+        barrier_hit * 4 < replan_hit,
+        "the barrier collides {barrier_hit} times, the tracker alone {replan_hit}"
+    );
+}

@@ -1,0 +1,194 @@
+//! The controllers a roboticist would pick instead of learning, evaluated on exactly the
+//! episodes a learned policy is (episode `i` reset with `seed + i`): each is a scripted policy
+//! on a guidance setting of the scene, and its compute per control step is measured beside its
+//! success.
+
+use std::path::Path;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+use veer_env::{ArmEnv, ArmEnvConfig, GuidanceMode, SafetyConfig, SafetyKind, ScriptedPolicy};
+use veer_rl::checkpoint::{read_json, write_json};
+
+use crate::evaluation::{EpisodeResult, EvalStats};
+use crate::{Error, Result};
+
+/// The file a comparison folder keeps its baselines' rows in.
+pub const BASELINES_JSON: &str = "baselines.json";
+
+/// The baselines, by name, with what each is.
+pub const BASELINES: [(&str, &str); 6] = [
+    (
+        "straight",
+        "joint-space straight line to an IK goal at full speed (no planner)",
+    ),
+    (
+        "plan_once",
+        "RRT-Connect once at reset against the spheres where they are, then tracked",
+    ),
+    (
+        "replan",
+        "RRT-Connect from the current state against the spheres where they are, every re-plan period, tracked",
+    ),
+    (
+        "spacetime_cv",
+        "space-time RRT on constant-velocity predictions, re-planned every period, tracked",
+    ),
+    (
+        "replan_pf",
+        "replan behind a repulsive potential field on the joint velocities",
+    ),
+    (
+        "replan_cbf",
+        "replan behind a control-barrier QP on the joint velocities (Clarabel)",
+    ),
+];
+
+/// One baseline's evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BaselineRow {
+    /// Its name ([`BASELINES`]).
+    pub name: String,
+    /// What it is.
+    pub description: String,
+    /// The re-plan period used, s (0: plans once, or no planner).
+    pub replan_period_s: f64,
+    /// Success, collision, time-out rates with their 95% intervals, and the means.
+    pub stats: EvalStats,
+    /// Mean compute per control step (the policy, the environment's step and its re-plans), µs.
+    pub mean_step_us: f64,
+    /// 99th percentile of it, µs.
+    pub p99_step_us: f64,
+    /// Steps that took longer than one control period.
+    pub steps_over_period: usize,
+    /// The control period, µs.
+    pub period_us: f64,
+}
+
+/// The scene and policy of baseline `name` on `scene` (whose re-plan period it keeps; a scene
+/// without one re-plans every 0.25 s).
+pub fn baseline_setup(name: &str, scene: &ArmEnvConfig) -> Result<(ArmEnvConfig, ScriptedPolicy)> {
+    let mut c = scene.clone();
+    let period = if c.guidance.replan_period_s > 0.0 {
+        c.guidance.replan_period_s
+    } else {
+        0.25
+    };
+    let safety = |kind| SafetyConfig {
+        kind,
+        ..SafetyConfig::default()
+    };
+    let policy = match name {
+        "straight" => {
+            c.guidance.mode = GuidanceMode::None;
+            ScriptedPolicy::Straight
+        }
+        "plan_once" => {
+            c.guidance.mode = GuidanceMode::Rrt;
+            c.guidance.replan_period_s = 0.0;
+            ScriptedPolicy::Reference
+        }
+        "replan" | "replan_pf" | "replan_cbf" => {
+            c.guidance.mode = GuidanceMode::Rrt;
+            c.guidance.replan_period_s = period;
+            match name {
+                "replan_pf" => ScriptedPolicy::SafeReference(safety(SafetyKind::PotentialField)),
+                "replan_cbf" => ScriptedPolicy::SafeReference(safety(SafetyKind::Cbf)),
+                _ => ScriptedPolicy::Reference,
+            }
+        }
+        "spacetime_cv" => {
+            c.guidance.mode = GuidanceMode::SpaceTime;
+            c.guidance.replan_period_s = period;
+            ScriptedPolicy::Reference
+        }
+        _ => {
+            let names: Vec<&str> = BASELINES.iter().map(|(n, _)| *n).collect();
+            return Err(Error::Config(format!(
+                "unknown baseline {name:?}: use one of {}",
+                names.join(", ")
+            )));
+        }
+    };
+    Ok((c, policy))
+}
+
+/// Evaluates baseline `name` on `episodes` episodes of `scene` from `seed`.
+pub fn evaluate_baseline(
+    name: &str,
+    scene: &ArmEnvConfig,
+    episodes: usize,
+    seed: u64,
+) -> Result<BaselineRow> {
+    let (config, policy) = baseline_setup(name, scene)?;
+    let replan_period_s = config.guidance.replan_period_s;
+    let mut env = ArmEnv::new(config)?;
+    let dof = env.robot().dof();
+    let mut action = vec![0.0f32; dof];
+    // The scripted policies draw no random numbers but take a generator.
+    let mut rng = veer_rl::rng_stream(seed, 0);
+    let mut results = Vec::with_capacity(episodes);
+    let mut step_us = Vec::new();
+    for i in 0..episodes {
+        let s = seed.checked_add(i as u64).ok_or_else(|| {
+            Error::Config("the evaluation seed plus the episodes exceeds u64::MAX".into())
+        })?;
+        env.reset_episode(Some(s))?;
+        let mut ret = 0.0;
+        loop {
+            let t = Instant::now();
+            policy.act(&mut env, &mut rng, &mut action)?;
+            let (r, terminated, truncated) = env.step_in_place(&action)?;
+            step_us.push(t.elapsed().as_secs_f64() * 1e6);
+            ret += r;
+            if terminated || truncated {
+                break;
+            }
+        }
+        results.push(EpisodeResult::of(&env, ret));
+    }
+    let period_us = 1e6 * env.config().dt_s;
+    step_us.sort_by(f64::total_cmp);
+    let p99 = step_us
+        .get(((step_us.len().max(1) - 1) as f64 * 0.99).round() as usize)
+        .copied()
+        .unwrap_or(0.0);
+    Ok(BaselineRow {
+        name: name.to_string(),
+        description: BASELINES
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map_or(String::new(), |(_, d)| d.to_string()),
+        replan_period_s,
+        stats: EvalStats::of(&results, 0),
+        mean_step_us: step_us.iter().sum::<f64>() / step_us.len().max(1) as f64,
+        p99_step_us: p99,
+        steps_over_period: step_us.iter().filter(|&&t| t > period_us).count(),
+        period_us,
+    })
+}
+
+/// Evaluates every baseline on `scene` and writes them to `dir/baselines.json`.
+pub fn write_baselines(
+    dir: &Path,
+    scene: &ArmEnvConfig,
+    episodes: usize,
+    seed: u64,
+) -> Result<Vec<BaselineRow>> {
+    let rows = BASELINES
+        .iter()
+        .map(|(name, _)| evaluate_baseline(name, scene, episodes, seed))
+        .collect::<Result<Vec<_>>>()?;
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    write_json(&dir.join(BASELINES_JSON), &rows)?;
+    Ok(rows)
+}
+
+/// The baselines a folder holds (`baselines.json`), if any.
+pub fn read_baselines(dir: &Path) -> Result<Option<Vec<BaselineRow>>> {
+    let p = dir.join(BASELINES_JSON);
+    if !p.is_file() {
+        return Ok(None);
+    }
+    Ok(Some(read_json(&p)?))
+}
