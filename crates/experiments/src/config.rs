@@ -112,7 +112,7 @@ pub struct RunConfig {
 /// velocities, no tracker; the RRT path reaches the agent through its observation, its reward
 /// and, in the `demo` ones, demonstrations), with what each changes. `docs/results.md` has
 /// their screening.
-pub const VARIANTS: [(&str, &str); 13] = [
+pub const VARIANTS: [(&str, &str); 14] = [
     (
         "fixedref",
         "the planner seeded the same at every reset: one reference path, a function of time",
@@ -162,6 +162,10 @@ pub const VARIANTS: [(&str, &str); 13] = [
         "demo_bc_cbf",
         "demo_bc with every command, the teacher's included, behind the control-barrier shield",
     ),
+    (
+        "demo_bc_cbf_quarter",
+        "demo_bc_cbf with the residual at a quarter of full speed (residual mode)",
+    ),
 ];
 
 /// Applies the named variant of [`VARIANTS`] to `config` and names it so.
@@ -188,9 +192,12 @@ pub fn apply_variant(config: &mut RunConfig, name: &str) -> Result<()> {
         "demo" => demos(config, false, false),
         "demo_bc" => demos(config, true, false),
         "cbf" => config.env.safety.kind = veer_env::SafetyKind::Cbf,
-        "demo_bc_cbf" => {
+        "demo_bc_cbf" | "demo_bc_cbf_quarter" => {
             demos(config, true, false);
             config.env.safety.kind = veer_env::SafetyKind::Cbf;
+            if name == "demo_bc_cbf_quarter" {
+                config.env.guidance.residual_scale = 0.25;
+            }
         }
         "demo_bc_fixedref"
         | "demo_bcq_fixedref"

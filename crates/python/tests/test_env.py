@@ -144,3 +144,32 @@ def test_record_video_wrapper_writes_a_video(tmp_path):
         env.step(env.action_space.sample())
     env.close()
     assert list(tmp_path.glob("*.mp4"))
+
+
+def test_the_dynamic_family_by_name_draws_a_scene_per_seed():
+    env = veer.KukaDynamicObstaclesEnv(scenario="dynamic", guidance="rrt")
+    assert env.config["family"]["spheres"] == [1, 4]
+    assert env.config["observation"] == "dynamic"
+    # q, target, reference point, then 4 slots of mask, centre and velocity
+    assert env.observation_space.shape == (7 + 3 + 3 + 4 * 7,)
+    obs, _ = env.reset(seed=5)
+    assert env.observation_space.contains(obs)
+    masks = obs[13::7]
+    assert 1 <= masks.sum() <= 4 and set(np.unique(masks)) <= {0.0, 1.0}
+    again, _ = env.reset(seed=5)
+    assert np.array_equal(obs, again)
+    other, _ = env.reset(seed=6)
+    assert not np.array_equal(obs[7:10], other[7:10]), "another seed, another target"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env)
+
+
+def test_the_geometry_is_named_and_chosen():
+    assert veer.KukaDynamicObstaclesEnv().config["geometry"] == "fitted"
+    env = veer.KukaDynamicObstaclesEnv(geometry="primitives")
+    assert env.config["geometry"] == "primitives"
+    with pytest.raises(ValueError, match="geometry"):
+        veer.KukaDynamicObstaclesEnv(geometry="clouds")
+    with pytest.raises(ValueError, match="preset"):
+        veer.KukaDynamicObstaclesEnv(scenario="moon")
