@@ -42,7 +42,15 @@ fn text(o: &Output) -> String {
 
 #[test]
 fn every_example_prints_its_usage_on_help() {
-    for name in ["fk", "distance", "plan", "rollout", "pendulum", "sac_rrt"] {
+    for name in [
+        "fk",
+        "distance",
+        "plan",
+        "rollout",
+        "pendulum",
+        "sac_rrt",
+        "control_loop",
+    ] {
         let o = run(name, &["--help"], "");
         assert!(o.status.success(), "{name}: {}", text(&o));
         assert!(
@@ -169,4 +177,82 @@ fn a_urdf_with_30000_links_is_an_error_naming_the_limit() {
     let t = text(&o);
     assert!(t.contains("30000 links") && t.contains("1024"), "{t}");
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The main command's committed result run.
+fn main_policy_run() -> PathBuf {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/results/main-policy");
+    std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.join("model").is_dir())
+        .expect("a committed run with its model")
+}
+
+/// `control_loop`, fed an episode's sphere positions as a stream, commands what the policy
+/// did in that episode: the same actions, bit for bit, from the exported ONNX file.
+#[test]
+fn the_control_loop_reproduces_an_episodes_actions_from_the_exported_policy() {
+    use veer::env::Environment as _;
+    let run_dir = main_policy_run();
+    let dir = std::env::temp_dir().join(format!("veer-control-loop-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let onnx = dir.join("policy.onnx");
+    veer::experiments::export::export_run(&run_dir, Some(&onnx)).unwrap();
+    // The episode, recorded without the env's exploration noise (a robot has none).
+    let config = veer::experiments::RunConfig::from_file(run_dir.join("config.toml"))
+        .unwrap()
+        .resolved()
+        .unwrap();
+    let mut env_config = config.env.clone();
+    env_config.action.noise_std = 0.0;
+    let mut env = veer::env::ArmEnv::new(env_config).unwrap();
+    let mut policy = veer::rl::policy::ActorPolicy::load(&run_dir).unwrap();
+    let mut obs = env.reset(Some(7)).unwrap();
+    let dof = env.action_space().dim();
+    let (mut stream, mut actions) = (String::new(), Vec::new());
+    loop {
+        let t = env.time_s();
+        for i in 0..env.obstacles().len() {
+            let c = &obs[dof + 1 + 3 * i..][..3];
+            stream.push_str(&format!(
+                "{{\"t\": {t}, \"sphere\": {i}, \"centre\": [{}, {}, {}]}}\n",
+                c[0], c[1], c[2]
+            ));
+        }
+        let a = policy.act(&obs).unwrap();
+        actions.push(a.clone());
+        let step = env.step(&a).unwrap();
+        if step.terminated || step.truncated {
+            break;
+        }
+        obs = step.obs;
+    }
+    assert_eq!(env.outcome(), veer::env::Outcome::Success);
+    let o = run(
+        "control_loop",
+        &["--policy", onnx.to_str().unwrap()],
+        &stream,
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), actions.len(), "{}", text(&o));
+    for (k, (line, want)) in lines.iter().zip(&actions).enumerate() {
+        let got: Vec<f32> = serde_json::from_value(line["action"].clone()).unwrap();
+        assert_eq!(&got, want, "step {k}");
+    }
+    // At 500 Hz: 21 interpolated commands per tick, the same policy ticks.
+    let o = run(
+        "control_loop",
+        &["--policy", onnx.to_str().unwrap(), "--command-hz", "500"],
+        &stream,
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    let ticks = out.lines().filter(|l| l.contains("\"action\"")).count();
+    assert_eq!(out.lines().count(), ticks * 22, "{}", text(&o));
+    std::fs::remove_dir_all(&dir).ok();
 }

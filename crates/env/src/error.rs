@@ -105,6 +105,9 @@ pub enum EnvError {
     /// From the planner.
     #[error(transparent)]
     Planner(#[from] veer_rrt::Error),
+    /// A trained policy could not be read, run or exported.
+    #[error("policy: {0}")]
+    Policy(#[from] veer_rl::Error),
 }
 
 /// The crate's result type.

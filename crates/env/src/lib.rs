@@ -22,6 +22,7 @@ mod arm_env;
 mod batch;
 mod config;
 mod error;
+pub mod export;
 mod guidance;
 mod policy;
 mod reward;
@@ -29,7 +30,7 @@ mod safety;
 mod scene;
 mod vec_env;
 
-pub use arm_env::{ArmEnv, EpisodeSummary, Outcome, StepInfo};
+pub use arm_env::{ArmEnv, EpisodeSummary, ObservationField, Outcome, StepInfo};
 pub use batch::{ArmBatch, Autoreset, BatchStep};
 pub use config::{
     ActionConfig, ArmEnvConfig, GuidanceConfig, GuidanceMode, ObservationMode, ObstacleConfig,

@@ -23,6 +23,7 @@ pub mod config;
 pub mod diagnose;
 mod error;
 pub mod evaluation;
+pub mod export;
 pub mod json_f64;
 pub mod logs;
 pub mod plots;
@@ -40,7 +41,7 @@ pub use config::{
 pub use error::{Error, Result};
 pub use evaluation::{EpisodeTrace, EvalStats, Evaluation};
 pub use report::{ReportFiles, ReportOptions, ScenarioRow, write_report, write_report_with};
-pub use train::{RunSummary, TrainOptions, evaluate_run, train};
+pub use train::{RunSummary, TrainOptions, evaluate_run, evaluate_run_recording, train};
 
 /// Whether `err` or any error in its source chain is a write to a closed pipe (`BrokenPipe`):
 /// the reader went away (`veer report runs | head -1`), which a command line tool ends on

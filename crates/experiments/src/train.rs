@@ -357,6 +357,19 @@ pub fn evaluate_run(
     seed: Option<u64>,
     scene: Option<&str>,
 ) -> Result<EvalStats> {
+    evaluate_run_recording(run_dir, episodes, seed, scene, None)
+}
+
+/// [`evaluate_run`], writing each episode's actions to `actions` as JSON lines
+/// (`{"seed", "outcome", "actions": [[...], ...]}`, the policy's output before the
+/// environment's clipping) when given: what a policy run elsewhere must reproduce.
+pub fn evaluate_run_recording(
+    run_dir: &Path,
+    episodes: usize,
+    seed: Option<u64>,
+    scene: Option<&str>,
+    actions: Option<&Path>,
+) -> Result<EvalStats> {
     let (config, agent) = load_run(run_dir)?;
     let env_config = match scene {
         Some(s) => scene_for_run(&config.env, &ArmEnvConfig::from_name_or_file(s)?)?,
@@ -364,15 +377,30 @@ pub fn evaluate_run(
     };
     let mut env = ArmEnv::new(env_config)?;
     let step = agent.state().num_timesteps;
-    Ok(evaluate(
-        agent.policy(),
-        &mut env,
-        episodes,
-        seed.unwrap_or(config.eval_seed),
-        0,
-        step,
-    )?
-    .stats)
+    let seed = seed.unwrap_or(config.eval_seed);
+    let Some(path) = actions else {
+        return Ok(evaluate(agent.policy(), &mut env, episodes, seed, 0, step)?.stats);
+    };
+    let mut results = Vec::with_capacity(episodes);
+    let mut lines = String::new();
+    for i in 0..episodes as u64 {
+        let mut taken: Vec<Vec<f32>> = Vec::new();
+        let episode_return =
+            crate::evaluation::run_episode(agent.policy(), &mut env, seed + i, |_, a| {
+                taken.extend(a.map(<[f32]>::to_vec));
+                Ok(())
+            })?;
+        results.push(crate::evaluation::EpisodeResult::of(&env, episode_return));
+        let line = serde_json::json!({
+            "seed": seed + i,
+            "outcome": env.outcome(),
+            "actions": taken,
+        });
+        lines.push_str(&line.to_string());
+        lines.push('\n');
+    }
+    veer_rl::checkpoint::write_atomic(path, |w| w.write_all(lines.as_bytes()))?;
+    Ok(EvalStats::of(&results, step))
 }
 
 /// The scene `other` for a policy trained on `trained`: `other`'s robot placement, target,

@@ -15,6 +15,7 @@ use pyo3::{intern, wrap_pyfunction};
 use veer_env::{
     ArmBatch, ArmEnv, ArmEnvConfig, Autoreset, BatchStep, EnvError, Environment, Outcome,
 };
+use veer_rl::policy::{ActorPolicy, onnx};
 
 /// Rust errors as Python exceptions: stepping out of order is a `RuntimeError`, everything a
 /// user can get wrong (configuration, action, robot file) a `ValueError`.
@@ -435,11 +436,159 @@ impl PyBatch {
     }
 }
 
+/// A trained policy (`veer_rl::policy::ActorPolicy`): its deterministic action for rows of
+/// observations, with the GIL released, and the scene it was trained on.
+#[pyclass(module = "veer._veer", name = "Policy")]
+struct PyPolicy {
+    policy: ActorPolicy,
+    env_config: Option<String>,
+    source: String,
+}
+
+/// The `[env]` table of a run folder's `config.toml` as a scene, if the folder has one.
+fn run_scene(run_dir: &Path) -> Result<Option<ArmEnvConfig>, EnvError> {
+    let path = run_dir.join("config.toml");
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        return Ok(None);
+    };
+    let bad = |reason: String| EnvError::Scenario {
+        path: path.clone(),
+        reason,
+    };
+    let table: toml::Table = toml::from_str(&text).map_err(|e| bad(e.to_string()))?;
+    let Some(env) = table.get("env") else {
+        return Ok(None);
+    };
+    let json = serde_json::to_string(env).map_err(|e| bad(e.to_string()))?;
+    scenario(None, None, Some(&json)).map(Some)
+}
+
+#[pymethods]
+impl PyPolicy {
+    /// Loads a run folder, its `model/` (or `model/agent/`), or an ONNX file from `veer export`.
+    #[new]
+    fn new(path: &str) -> PyResult<Self> {
+        let p = Path::new(path);
+        if p.extension().is_some_and(|e| e == "onnx") {
+            let bytes =
+                std::fs::read(p).map_err(|e| PyValueError::new_err(format!("{path}: {e}")))?;
+            let exported =
+                onnx::read(&bytes).map_err(|e| PyValueError::new_err(format!("{path}: {e}")))?;
+            let env_config = exported.get("veer.env_config").map(str::to_string);
+            return Ok(PyPolicy {
+                policy: exported.policy,
+                env_config,
+                source: path.into(),
+            });
+        }
+        let policy = ActorPolicy::load(p).map_err(|e| py_err(e.into()))?;
+        let env_config = match run_scene(p).map_err(py_err)? {
+            Some(c) => {
+                Some(serde_json::to_string(&c).map_err(|e| PyValueError::new_err(e.to_string()))?)
+            }
+            None => None,
+        };
+        Ok(PyPolicy {
+            policy,
+            env_config,
+            source: path.into(),
+        })
+    }
+
+    /// Observation low, high; action low, high.
+    fn bounds(&self) -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) {
+        let (o, a) = (self.policy.observation_space(), self.policy.action_space());
+        (
+            o.low().to_vec(),
+            o.high().to_vec(),
+            a.low().to_vec(),
+            a.high().to_vec(),
+        )
+    }
+
+    /// `sac` or `ddpg`.
+    #[getter]
+    fn algo(&self) -> String {
+        self.policy.algo().to_string()
+    }
+
+    /// What it was loaded from.
+    #[getter]
+    fn source(&self) -> String {
+        self.source.clone()
+    }
+
+    /// The scene it was trained on (JSON), when the folder or file says.
+    #[getter]
+    fn env_config(&self) -> Option<String> {
+        self.env_config.clone()
+    }
+
+    /// The deterministic actions (environment units) of rows of observations (float32,
+    /// `n x obs_dim`).
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        obs: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let (od, ad) = (self.policy.obs_dim(), self.policy.act_dim());
+        let shape = obs.shape().to_vec();
+        if shape.len() != 2 || shape[1] != od {
+            return Err(PyValueError::new_err(format!(
+                "observations of shape {shape:?}, expected (n, {od})"
+            )));
+        }
+        let rows = obs.as_array().to_owned();
+        let mut out = vec![0.0f32; shape[0] * ad];
+        let policy = &mut self.policy;
+        py.detach(|| -> veer_rl::Result<()> {
+            let mut row = vec![0.0f32; od];
+            for (r, a) in rows.outer_iter().zip(out.chunks_exact_mut(ad)) {
+                for (d, &v) in row.iter_mut().zip(r.iter()) {
+                    *d = v;
+                }
+                policy.act_into(&row, a)?;
+            }
+            Ok(())
+        })
+        .map_err(|e| py_err(e.into()))?;
+        PyArray1::from_vec(py, out).reshape([shape[0], ad])
+    }
+}
+
+/// Exports the run folder `run_dir`'s actor to `path` as ONNX, with its scene's metadata;
+/// returns the observation and action lengths.
+#[pyfunction]
+fn export_onnx(run_dir: &str, path: &str) -> PyResult<(usize, usize)> {
+    let dir = Path::new(run_dir);
+    let policy = ActorPolicy::load(dir).map_err(|e| py_err(e.into()))?;
+    let config = run_scene(dir).map_err(py_err)?.ok_or_else(|| {
+        PyValueError::new_err(format!("{run_dir}: no config.toml with an [env] table"))
+    })?;
+    let env = ArmEnv::new(config).map_err(py_err)?;
+    let name = dir
+        .file_name()
+        .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+    let extra = [
+        ("veer.run".to_string(), name),
+        (
+            "veer.exported_by".into(),
+            format!("veer {} (Python)", env!("CARGO_PKG_VERSION")),
+        ),
+    ];
+    let bytes = veer_env::export::export_onnx(&policy, &env, &extra).map_err(py_err)?;
+    veer_rl::checkpoint::write_atomic(Path::new(path), |w| w.write_all(&bytes))
+        .map_err(|e| py_err(e.into()))?;
+    Ok((policy.obs_dim(), policy.act_dim()))
+}
+
 /// The extension module.
 #[pymodule]
 fn _veer(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEnv>()?;
     m.add_class::<PyBatch>()?;
+    m.add_class::<PyPolicy>()?;
+    m.add_function(wrap_pyfunction!(export_onnx, m)?)?;
     m.add_function(wrap_pyfunction!(resolve_config, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

@@ -11,18 +11,7 @@ use crate::fast::f32_slice;
 use crate::linear_op::gemm_f32;
 use crate::{Error, Mlp, Result};
 
-/// One layer's parameters on the host: `y = x wᵀ + b`, `w` `[out_dim, in_dim]` row-major.
-#[derive(Debug, Clone, Copy)]
-pub struct HostLayer<'a> {
-    /// Weight, `out_dim x in_dim`.
-    pub w: &'a [f32],
-    /// Bias, `out_dim`.
-    pub b: &'a [f32],
-    /// Input width.
-    pub in_dim: usize,
-    /// Output width.
-    pub out_dim: usize,
-}
+pub use crate::policy::HostLayer;
 
 /// The gradients of one layer's weight and bias.
 #[derive(Debug, Clone, Default)]
@@ -355,4 +344,20 @@ mod tests {
         })
         .unwrap();
     }
+}
+
+/// The deterministic action of an actor on the host: `tanh` of its first `act_dim` outputs,
+/// through [`crate::policy::deterministic_action`], the kernel of
+/// [`crate::policy::ActorPolicy`], so a trained agent and its exported policy give the same bits.
+///
+/// # Panics
+/// If `obs` is not the network's input width or `act_dim` exceeds its output (the agents check).
+pub fn actor_action(actor: &Mlp, obs: &[f32], act_dim: usize) -> Result<Vec<f32>> {
+    let vars: Vec<&Var> = actor.vars().collect();
+    with_host_data(&vars, |data| {
+        let layers = host_layers(actor, data);
+        let mut out = vec![0.0; act_dim];
+        crate::policy::deterministic_action(&layers, obs, &mut out);
+        out
+    })
 }

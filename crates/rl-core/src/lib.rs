@@ -3,8 +3,9 @@
 //! [`ReplayBuffer`], MLPs with seeded initialisation ([`Mlp`]) and their passes on host slices
 //! with a hand-written backward ([`dense`]), Polyak updates
 //! ([`soft_update`]), an [`Adam`] whose state can be checkpointed, evaluation ([`evaluate`]),
-//! callbacks, metric sinks, atomic checkpoints, and the off-policy training loop
-//! ([`OffPolicyTrainer`]) that SAC and DDPG share.
+//! callbacks, metric sinks, atomic checkpoints, the off-policy training loop
+//! ([`OffPolicyTrainer`]) that SAC and DDPG share, and a trained actor outside the learning
+//! stack ([`policy::ActorPolicy`], with its ONNX export).
 //!
 //! Nothing here knows about robots; `veer-sac` and `veer-ddpg` train any [`Environment`].
 //!
@@ -15,7 +16,8 @@
 //!   the crate compiles no candle, gemm or safetensors: what an environment needs
 //!   ([`Environment`], [`BoxSpace`], [`Step`], [`InfoMap`], [`check_env`]), and the replay
 //!   buffer, evaluation, callbacks, metric sinks, checkpoint folders and the training loop,
-//!   which are generic over the agent.
+//!   which are generic over the agent, and [`policy`]: a trained actor read from its
+//!   safetensors or ONNX file and run with no allocation per call, for a robot's control loop.
 //! - `cuda`, `metal`: forwarded to candle (each implies `nn`). CPU needs no feature; the device
 //!   is chosen at run time.
 //!
@@ -45,6 +47,7 @@ pub mod nn;
 #[cfg(feature = "nn")]
 mod optim;
 mod pendulum;
+pub mod policy;
 mod pool;
 #[cfg(feature = "nn")]
 mod simd;

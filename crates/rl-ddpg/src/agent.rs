@@ -337,7 +337,7 @@ impl DdpgNets {
             .to_vec1::<f32>()?[0] as f64)
     }
 
-    fn act_scaled(&self, obs: &[f32]) -> Result<Vec<f32>> {
+    fn check_obs(&self, obs: &[f32]) -> Result<()> {
         if obs.len() != self.obs_dim {
             return Err(Error::DimensionMismatch {
                 what: "observation",
@@ -345,6 +345,11 @@ impl DdpgNets {
                 got: obs.len(),
             });
         }
+        Ok(())
+    }
+
+    fn act_scaled(&self, obs: &[f32]) -> Result<Vec<f32>> {
+        self.check_obs(obs)?;
         let o = Tensor::from_slice(obs, (1, self.obs_dim), &self.device)?;
         Ok(self
             .actor
@@ -373,10 +378,16 @@ impl DdpgNets {
 
 impl Policy for DdpgNets {
     fn act(&self, obs: &[f32], deterministic: bool, rng: &mut ChaCha8Rng) -> Result<Vec<f32>> {
-        let mut a = self.act_scaled(obs)?;
-        if !deterministic {
-            a = self.noisy(a, rng)?;
-        }
+        let a = if deterministic && self.device.is_cpu() {
+            self.check_obs(obs)?;
+            // The kernel an exported policy runs (veer_rl::policy): the same bits everywhere.
+            veer_rl::dense::actor_action(&self.actor, obs, self.act_dim)?
+        } else if deterministic {
+            self.act_scaled(obs)?
+        } else {
+            let a = self.act_scaled(obs)?;
+            self.noisy(a, rng)?
+        };
         let mut out = vec![0.0; a.len()];
         self.action_space.unscale_into(&a, &mut out);
         Ok(out)

@@ -257,6 +257,11 @@ impl SacNets {
         &self.critic_vm
     }
 
+    /// The actor network (mean and log-std heads side by side).
+    pub fn actor_mlp(&self) -> &Mlp {
+        &self.actor
+    }
+
     /// The target critics' variables.
     pub fn target_varmap(&self) -> &VarMap {
         &self.target_vm
@@ -504,6 +509,14 @@ impl SacNets {
                 expected: self.obs_dim,
                 got: obs.len(),
             });
+        }
+        if deterministic && self.on_host() {
+            // The kernel an exported policy runs (veer_rl::policy): the same bits everywhere.
+            return Ok(veer_rl::dense::actor_action(
+                &self.actor,
+                obs,
+                self.act_dim,
+            )?);
         }
         let o = Tensor::from_slice(obs, (1, self.obs_dim), &self.device)?;
         let a = if deterministic {

@@ -588,6 +588,11 @@ impl ArmEnv {
         }
     }
 
+    /// The observation's parts in order, with their units and lengths.
+    pub fn observation_fields(&self) -> Vec<ObservationField> {
+        observation_fields(self.q.len(), &self.config)
+    }
+
     /// The current observation.
     pub fn observation(&self) -> &[f32] {
         &self.obs
@@ -730,12 +735,52 @@ impl ArmEnv {
 }
 
 fn obs_space_dim(dof: usize, config: &ArmEnvConfig) -> usize {
-    let n = config.obstacles.len();
-    match config.observation {
-        ObservationMode::Paper => dof + 1 + 3 * n,
-        ObservationMode::Extended => dof + 1 + 6 * n + 9,
-        ObservationMode::Dynamic => dof + 6 + 7 * config.sphere_slots(),
+    observation_fields(dof, config).iter().map(|f| f.len).sum()
+}
+
+/// One named part of the observation vector.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ObservationField {
+    /// What it is, e.g. `q`, `sphere_1.velocity`.
+    pub name: String,
+    /// Its unit: `rad`, `m`, `m/s`, `1` (a ratio or a mask).
+    pub unit: String,
+    /// Its length.
+    pub len: usize,
+}
+
+/// The observation's parts in order, for a robot of `dof` joints (what `write_obs` writes).
+fn observation_fields(dof: usize, config: &ArmEnvConfig) -> Vec<ObservationField> {
+    let f = |name: String, unit: &str, len| ObservationField {
+        name,
+        unit: unit.into(),
+        len,
+    };
+    let mut out = vec![f("q".into(), "rad", dof)];
+    if config.observation == ObservationMode::Dynamic {
+        out.push(f("target".into(), "m", 3));
+        out.push(f("reference_next".into(), "m", 3));
+        for slot in 1..=config.sphere_slots() {
+            out.push(f(format!("sphere_{slot}.mask"), "1", 1));
+            out.push(f(format!("sphere_{slot}.centre"), "m", 3));
+            out.push(f(format!("sphere_{slot}.velocity"), "m/s", 3));
+        }
+        return out;
     }
+    out.push(f("t_over_t_max".into(), "1", 1));
+    let n = config.obstacles.len();
+    for i in 1..=n {
+        out.push(f(format!("obstacle_{i}.centre"), "m", 3));
+    }
+    if config.observation == ObservationMode::Extended {
+        out.push(f("end_effector".into(), "m", 3));
+        out.push(f("target".into(), "m", 3));
+        out.push(f("reference_target".into(), "m", 3));
+        for i in 1..=n {
+            out.push(f(format!("obstacle_{i}.velocity"), "m/s", 3));
+        }
+    }
+    out
 }
 
 impl Environment for ArmEnv {

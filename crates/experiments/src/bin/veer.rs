@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use veer_experiments::{
     Algo, CompareOptions, PAPER_SCENARIOS, RunConfig, RunSummary, Scenario, TrainOptions, compare,
-    evaluate_run, parse_guidance, write_report,
+    parse_guidance, write_report,
 };
 
 /// `println!` that returns the error instead of panicking (a closed pipe, a full disk).
@@ -85,6 +85,24 @@ enum Command {
         /// observes fill its slots nearest first); refused when the layouts differ.
         #[arg(long)]
         scenario: Option<String>,
+        /// Also write each episode's actions to this file, as JSON lines (seed, outcome,
+        /// actions): what the policy must reproduce where it is deployed.
+        #[arg(long)]
+        actions: Option<PathBuf>,
+    },
+    /// Export a run's deterministic actor for a controller: an ONNX file (observation in, the
+    /// action in [-1, 1] out) whose metadata names the observation's parts and units, the
+    /// action's scaling, the control period and the run; prints what it wrote as JSON.
+    Export {
+        /// The run folder (its final model, else its latest checkpoint).
+        #[arg(long)]
+        run: PathBuf,
+        /// The format (onnx is the only one).
+        #[arg(long, default_value = "onnx")]
+        format: String,
+        /// The file to write (default RUN/policy.onnx).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Evaluate the controllers a roboticist would pick instead of learning (straight line,
     /// plan once, re-plan, space-time on predictions, re-plan behind a potential field or a
@@ -306,13 +324,28 @@ fn run(cli: Cli) -> Result<()> {
             episodes,
             seed,
             scenario,
+            actions,
         } => {
             if episodes == 0 {
                 bail!("--episodes must be at least 1");
             }
-            let stats = evaluate_run(&run, episodes, seed, scenario.as_deref())
-                .with_context(|| format!("evaluating {}", run.display()))?;
+            let stats = veer_experiments::evaluate_run_recording(
+                &run,
+                episodes,
+                seed,
+                scenario.as_deref(),
+                actions.as_deref(),
+            )
+            .with_context(|| format!("evaluating {}", run.display()))?;
             out!("{}", serde_json::to_string_pretty(&stats)?);
+        }
+        Command::Export { run, format, out } => {
+            if format != "onnx" {
+                bail!("--format {format:?}: onnx is the only export format");
+            }
+            let summary = veer_experiments::export::export_run(&run, out.as_deref())
+                .with_context(|| format!("exporting {}", run.display()))?;
+            out!("{}", serde_json::to_string_pretty(&summary)?);
         }
         Command::Compare {
             steps,

@@ -7,7 +7,8 @@
 
 ``veer.KukaDynamicObstaclesVectorEnv`` steps many copies in Rust with the GIL released
 (``gym.make_vec("veer/KukaDynamicObstacles-v0", num_envs=64)``); ``veer.sb3.VeerVecEnv`` is
-the same as a Stable-Baselines3 ``VecEnv``.
+the same as a Stable-Baselines3 ``VecEnv``. ``veer.load_policy(run).predict(obs)`` runs a
+trained policy (SB3's convention), ``veer.export_onnx(run, path)`` exports it.
 """
 
 import gymnasium as _gym
@@ -15,6 +16,7 @@ import gymnasium as _gym
 from ._config import resolve_config
 from ._veer import __version__
 from .env import KukaDynamicObstaclesEnv
+from .policy import Policy, export_onnx, load_policy
 from .vector import KukaDynamicObstaclesVectorEnv
 
 ENV_ID = "veer/KukaDynamicObstacles-v0"
@@ -32,6 +34,9 @@ __all__ = [
     "ENV_ID",
     "KukaDynamicObstaclesEnv",
     "KukaDynamicObstaclesVectorEnv",
+    "Policy",
+    "export_onnx",
+    "load_policy",
     "resolve_config",
     "__version__",
 ]
