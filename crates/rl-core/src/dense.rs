@@ -244,6 +244,22 @@ pub fn input_grad_rows(
     }
 }
 
+/// The deterministic action of an actor on the host: `tanh` of its first `act_dim` outputs,
+/// through [`crate::policy::deterministic_action`], the kernel of
+/// [`crate::policy::ActorPolicy`], so a trained agent and its exported policy give the same bits.
+///
+/// # Panics
+/// If `obs` is not the network's input width or `act_dim` exceeds its output (the agents check).
+pub fn actor_action(actor: &Mlp, obs: &[f32], act_dim: usize) -> Result<Vec<f32>> {
+    let vars: Vec<&Var> = actor.vars().collect();
+    with_host_data(&vars, |data| {
+        let layers = host_layers(actor, data);
+        let mut out = vec![0.0; act_dim];
+        crate::policy::deterministic_action(&layers, obs, &mut out);
+        out
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use candle_core::{Device, Tensor};
@@ -344,20 +360,4 @@ mod tests {
         })
         .unwrap();
     }
-}
-
-/// The deterministic action of an actor on the host: `tanh` of its first `act_dim` outputs,
-/// through [`crate::policy::deterministic_action`], the kernel of
-/// [`crate::policy::ActorPolicy`], so a trained agent and its exported policy give the same bits.
-///
-/// # Panics
-/// If `obs` is not the network's input width or `act_dim` exceeds its output (the agents check).
-pub fn actor_action(actor: &Mlp, obs: &[f32], act_dim: usize) -> Result<Vec<f32>> {
-    let vars: Vec<&Var> = actor.vars().collect();
-    with_host_data(&vars, |data| {
-        let layers = host_layers(actor, data);
-        let mut out = vec![0.0; act_dim];
-        crate::policy::deterministic_action(&layers, obs, &mut out);
-        out
-    })
 }

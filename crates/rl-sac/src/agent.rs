@@ -512,11 +512,7 @@ impl SacNets {
         }
         if deterministic && self.on_host() {
             // The kernel an exported policy runs (veer_rl::policy): the same bits everywhere.
-            return Ok(veer_rl::dense::actor_action(
-                &self.actor,
-                obs,
-                self.act_dim,
-            )?);
+            return veer_rl::dense::actor_action(&self.actor, obs, self.act_dim);
         }
         let o = Tensor::from_slice(obs, (1, self.obs_dim), &self.device)?;
         let a = if deterministic {

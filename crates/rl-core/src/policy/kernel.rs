@@ -113,7 +113,7 @@ mod x86 {
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn dots<const R: usize>(w: &[f32], x: &[f32]) -> [f32; R] {
         let k = x.len();
-        assert!(w.len() >= R * k && k % LANES == 0);
+        assert!(w.len() >= R * k && k.is_multiple_of(LANES));
         let mut a: [[__m256; 4]; R] = [[_mm256_setzero_ps(); 4]; R];
         for c in (0..k).step_by(LANES) {
             for j in 0..4 {
@@ -154,11 +154,11 @@ fn dense(l: &PaddedLayer, x: &[f32], y: &mut [f32], relu: bool, fast: bool) {
                 y[r] = finish(d[r], b[r]);
             }
         }
-        for j in tail..l.out_dim {
+        for (j, y) in y.iter_mut().enumerate().take(l.out_dim).skip(tail) {
             // SAFETY: as above, one row.
             #[allow(unsafe_code)]
             let [d] = unsafe { x86::dots::<1>(&l.w[j * l.k..(j + 1) * l.k], x) };
-            y[j] = finish(d, l.b[j]);
+            *y = finish(d, l.b[j]);
         }
         return;
     }
