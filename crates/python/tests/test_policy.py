@@ -89,6 +89,10 @@ def test_onnx_runtime_reproduces_predict_to_1e_5_on_1000_real_observations(tmp_p
     # The action space is [-1, 1]: the exported output is the action itself.
     want, _ = policy.predict(obs)
     assert np.max(np.abs(onnx_actions - want)) <= 1e-5
+    # The file `veer export` wrote for the committed run gives the same.
+    committed = ort.InferenceSession(str(RUN / "policy.onnx"), providers=["CPUExecutionProvider"])
+    (committed_actions,) = committed.run(None, {"observation": obs})
+    assert np.max(np.abs(committed_actions - want)) <= 1e-5
     # The ONNX file loads back as a policy too, with its scene.
     again = veer.load_policy(path)
     assert again.env_config == policy.env_config

@@ -60,7 +60,8 @@ enum Command {
         threads: Option<usize>,
         /// A named configuration of the paper's architecture, applied over --config: fixedref,
         /// potential, waypoint, tuned, extended, demo, demo_bc, demo_bc_fixedref,
-        /// demo_bc_fixedref_potential, demo_bcq_fixedref, demo_bcheavy_fixedref, demo_bc_cbf.
+        /// demo_bc_fixedref_potential, demo_bcq_fixedref, demo_bcheavy_fixedref, cbf, demo_bc_cbf,
+        /// demo_bc_cbf_quarter.
         #[arg(long)]
         variant: Option<String>,
         /// The scene: a preset (paper, dynamic) or a scenario file (fields of ArmEnvConfig); it
