@@ -264,6 +264,69 @@ fn finished_run_reports_evaluates_and_refuses_bad_input() {
     let ci = v["success_ci95"].as_array().unwrap();
     assert!(ci[0].as_f64().unwrap() <= v["success_rate"].as_f64().unwrap());
 
+    // The actions of those episodes, and the actor exported: read back, the ONNX file gives
+    // the same actions on the recorded episodes' first observations (the first step of each
+    // is the reset's, which `eval --actions` and the policy see alike).
+    let actions = dir.join("actions.jsonl");
+    let o = Command::new(VEER)
+        .args(["eval", "--episodes", "2", "--actions"])
+        .arg(&actions)
+        .arg("--run")
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let episodes: Vec<serde_json::Value> = std::fs::read_to_string(&actions)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(episodes.len(), 2);
+    assert!(
+        episodes
+            .iter()
+            .all(|e| e["actions"].as_array().unwrap().len() <= 60)
+    );
+    let onnx = dir.join("policy.onnx");
+    let o = Command::new(VEER)
+        .args(["export", "--out"])
+        .arg(&onnx)
+        .arg("--run")
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        (v["algo"].as_str(), v["obs_dim"].as_u64()),
+        (Some("sac"), Some(14))
+    );
+    let mut exported = veer_rl::policy::onnx::read(&std::fs::read(&onnx).unwrap()).unwrap();
+    assert!(
+        exported
+            .get("veer.env_config")
+            .unwrap()
+            .contains("max_steps\":60")
+    );
+    let mut env = veer_env::ArmEnv::new(
+        veer_experiments::RunConfig::from_file(run.join("config.toml"))
+            .unwrap()
+            .env,
+    )
+    .unwrap();
+    for e in &episodes {
+        let obs = veer_rl::Environment::reset(&mut env, e["seed"].as_u64()).unwrap();
+        let want: Vec<f32> = serde_json::from_value(e["actions"][0].clone()).unwrap();
+        assert_eq!(exported.policy.act(&obs).unwrap(), want);
+    }
+    let o = Command::new(VEER)
+        .args(["export", "--format", "tflite", "--run"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("onnx is the only"));
+
     // The diagnosis: the critic at the start state and the scripted policies' values.
     let o = Command::new(VEER)
         .args(["diagnose", "--episodes", "2", "--run"])
@@ -300,7 +363,7 @@ fn finished_run_reports_evaluates_and_refuses_bad_input() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.join("report.md").is_file());
 
-    let bad: [&[&str]; 6] = [
+    let bad: [&[&str]; 7] = [
         &["train", "--guidance", "sideways", "--steps", "10"],
         &["train", "--variant", "sideways", "--steps", "10"],
         &[
@@ -314,6 +377,7 @@ fn finished_run_reports_evaluates_and_refuses_bad_input() {
         ],
         &["train", "--steps", "0"],
         &["eval", "--run", "/nonexistent/veer-run"],
+        &["export", "--run", "/nonexistent/veer-run"],
         &["report", "/nonexistent/veer-runs"],
     ];
     for args in bad {
