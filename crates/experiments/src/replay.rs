@@ -485,6 +485,49 @@ pub fn render_replay(run_dir: &Path, opts: &ReplayOptions) -> Result<ReplayFile>
     render_episodes(&out, &player.mesh, &episodes, opts.speed, opts.size)
 }
 
+/// `veer replay --baseline`: renders `opts.episodes` episodes of baseline `name`
+/// ([`crate::baselines`]) on `scene` (episode `i` reset with `seed + i`, as `veer baselines`;
+/// default seed 1,000,000) into one GIF (default `replay_{name}.gif`).
+pub fn render_baseline_replay(
+    name: &str,
+    scene: &veer_env::ArmEnvConfig,
+    opts: &ReplayOptions,
+) -> Result<ReplayFile> {
+    if opts.episodes == 0 {
+        return Err(Error::Config("a replay needs at least one episode".into()));
+    }
+    check_speed(opts.speed)?;
+    let (config, policy) = crate::baselines::baseline_setup(name, scene)?;
+    let mut env = ArmEnv::new(config)?;
+    let mesh = ArmMesh::from_model(env.collision_model());
+    let out = opts
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("replay_{name}.gif")));
+    check_size(&out, opts.size)?;
+    let seed = opts.seed.unwrap_or(1_000_000);
+    let dof = env.robot().dof();
+    let mut action = vec![0.0f32; dof];
+    let mut episodes = Vec::with_capacity(opts.episodes);
+    for s in seeds(seed, opts.episodes)? {
+        // The scripted policies draw no random numbers but take a generator.
+        let mut rng = veer_rl::rng_stream(s, 0);
+        env.reset_episode(Some(s))?;
+        let mut ep = RecordedEpisode::from_env(&env, name, s).map_err(render_error)?;
+        loop {
+            policy.act(&mut env, &mut rng, &mut action)?;
+            let (_, terminated, truncated) = env.step_in_place(&action)?;
+            ep.push(&env).map_err(render_error)?;
+            if terminated || truncated {
+                break;
+            }
+        }
+        ep.outcome = env.outcome();
+        episodes.push(ep);
+    }
+    render_episodes(&out, &mesh, &episodes, opts.speed, opts.size)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

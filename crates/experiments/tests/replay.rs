@@ -397,3 +397,32 @@ fn report_over_runs_has_side_by_side() {
     assert!(changed(&g, 0, last, 0, 400) > 100);
     assert!(changed(&g, 0, last, 400, 800) > 100);
 }
+
+/// A baseline is replayed on its scene like a run: one frame per step, its outcome printed as
+/// `veer baselines` counts it; an unknown one is refused by name.
+#[test]
+fn a_baseline_replays_on_the_dynamic_family() {
+    let dir = scratch("baseline");
+    let gif = dir.join("plan_once.gif");
+    let out = ok(&veer(&[
+        "replay",
+        "--baseline",
+        "plan_once",
+        "--scenario",
+        "dynamic",
+        "--seed",
+        "5",
+        "--out",
+        gif.to_str().unwrap(),
+    ]));
+    let steps: usize = out
+        .lines()
+        .find_map(|l| l.strip_prefix("episode seed 5: "))
+        .and_then(|l| l.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{out}"));
+    assert_eq!(decode(&gif).frames.len(), steps, "{out}");
+    let o = veer(&["replay", "--baseline", "sideways", "--out", "x.gif"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown baseline"));
+}

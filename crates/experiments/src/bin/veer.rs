@@ -193,8 +193,15 @@ enum Command {
     #[command(allow_negative_numbers = true)]
     Replay {
         /// The run folder.
-        #[arg(long)]
-        run: PathBuf,
+        #[arg(long, required_unless_present = "baseline")]
+        run: Option<PathBuf>,
+        /// Replay a baseline without learning instead (`veer baselines` lists them), on
+        /// --scenario.
+        #[arg(long, conflicts_with = "run")]
+        baseline: Option<String>,
+        /// The baseline's scene: a preset (paper, dynamic) or a scenario file.
+        #[arg(long, default_value = "dynamic", requires = "baseline")]
+        scenario: String,
         /// Episodes, one after the other (default 1).
         #[arg(long, default_value_t = 1)]
         episodes: usize,
@@ -509,6 +516,8 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Replay {
             run,
+            baseline,
+            scenario,
             episodes,
             seed,
             out,
@@ -520,17 +529,26 @@ fn run(cli: Cli) -> Result<()> {
             if !(speed.is_finite() && speed > 0.0) {
                 bail!("--speed must be a positive number");
             }
-            let r = veer_experiments::replay::render_replay(
-                &run,
-                &veer_experiments::replay::ReplayOptions {
-                    episodes,
-                    seed,
-                    out,
-                    speed,
-                    ..Default::default()
-                },
-            )
-            .with_context(|| format!("replaying {}", run.display()))?;
+            let opts = veer_experiments::replay::ReplayOptions {
+                episodes,
+                seed,
+                out,
+                speed,
+                ..Default::default()
+            };
+            let r = match (&run, &baseline) {
+                (Some(run), _) => veer_experiments::replay::render_replay(run, &opts),
+                (None, Some(name)) => veer_experiments::replay::render_baseline_replay(
+                    name,
+                    &veer_env::ArmEnvConfig::from_name_or_file(&scenario)?,
+                    &opts,
+                ),
+                (None, None) => bail!("--run or --baseline"),
+            }
+            .with_context(|| match (&run, &baseline) {
+                (Some(run), _) => format!("replaying {}", run.display()),
+                (None, b) => format!("replaying the baseline {}", b.as_deref().unwrap_or("")),
+            })?;
             out!("{}", r.path.display());
             for (seed, steps, outcome) in &r.episodes {
                 out!("episode seed {seed}: {steps} steps, {outcome:?}");
