@@ -158,3 +158,33 @@ fn bad_config_is_an_error() {
         (5e-5, 512, 10_000_000)
     );
 }
+
+/// The trained actor outside the learning stack (`veer_rl::policy`), and its ONNX export read
+/// back, act as the agent does, bit for bit, on Pendulum's observations.
+#[test]
+fn the_loaded_actor_and_its_onnx_export_act_as_the_agent() {
+    use rand::{Rng, SeedableRng};
+    let mut env = veer_rl::Pendulum::default();
+    let mut d = Ddpg::new(
+        small(5),
+        env.observation_space(),
+        env.action_space(),
+        &Device::Cpu,
+    )
+    .unwrap();
+    d.learn(&mut env, 300, &mut []).unwrap();
+    let dir = tmpdir("policy");
+    d.save(&dir).unwrap();
+    let mut policy = veer_rl::policy::ActorPolicy::load(&dir).unwrap();
+    assert_eq!(policy.algo(), "ddpg");
+    let bytes = veer_rl::policy::onnx::export(&policy, &[]);
+    let mut back = veer_rl::policy::onnx::read(&bytes).unwrap().policy;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    for _ in 0..200 {
+        let obs: Vec<f32> = (0..3).map(|_| rng.random_range(-8.0f32..8.0)).collect();
+        let agent = d.act(&obs, true).unwrap();
+        assert_eq!(policy.act(&obs).unwrap(), agent);
+        assert_eq!(back.act(&obs).unwrap(), agent);
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
