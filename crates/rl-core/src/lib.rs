@@ -13,7 +13,7 @@
 //! - `nn` (default): the neural-network half, on candle: [`Mlp`] and its host passes
 //!   ([`dense`]), [`Adam`], [`soft_update`], [`DemoConfig::bc_loss`], the safetensors helpers
 //!   of [`checkpoint`] and the re-exports of candle. Without it (`default-features = false`)
-//!   the crate compiles no candle, gemm or safetensors: what an environment needs
+//!   the crate compiles no candle or gemm: what an environment needs
 //!   ([`Environment`], [`BoxSpace`], [`Step`], [`InfoMap`], [`check_env`]), and the replay
 //!   buffer, evaluation, callbacks, metric sinks, checkpoint folders and the training loop,
 //!   which are generic over the agent, and [`policy`]: a trained actor read from its
