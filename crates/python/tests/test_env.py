@@ -160,6 +160,10 @@ def test_the_dynamic_family_by_name_draws_a_scene_per_seed():
     assert np.array_equal(obs, again)
     other, _ = env.reset(seed=6)
     assert not np.array_equal(obs[7:10], other[7:10]), "another seed, another target"
+    # Through `make`, so the checker also tests the render modes through the env's spec.
+    env = gym.make(
+        veer.ENV_ID, scenario="dynamic", guidance="rrt", render_mode="rgb_array"
+    ).unwrapped
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env)

@@ -40,11 +40,18 @@ def resolve_config(
     if observation is not None:
         overrides["observation"] = str(observation)
     if geometry is not None:
+        if str(geometry) not in GEOMETRIES:
+            raise ValueError(f"geometry must be one of {', '.join(GEOMETRIES)}, got {geometry!r}")
         overrides["geometry"] = str(geometry)
     path = None if config_file is None else os.fspath(config_file)
     return json.loads(
         _veer.resolve_config(path, json.dumps(overrides, allow_nan=False), scenario)
     )
+
+
+#: The collision geometries `geometry=` takes (`ModelGeometry` in Rust; `convex_hulls` is an
+#: alias of `hulls`).
+GEOMETRIES = ("fitted", "primitives", "hulls", "convex_hulls")
 
 
 def _check_finite(value: Any, field: str) -> None:
