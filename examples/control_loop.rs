@@ -92,6 +92,7 @@ fn main() -> anyhow::Result<()> {
     let mut action = vec![0.0f32; dof];
     let mut qdot = vec![0.0f64; dof];
     let mut previous = vec![0.0f64; dof];
+    let mut cmd = vec![0.0f64; dof];
     let stdin = std::io::stdin();
     let mut lines = stdin.lock().lines();
     let mut pending: Option<SphereUpdate> = None;
@@ -163,10 +164,8 @@ fn main() -> anyhow::Result<()> {
             let h = dt / substeps as f64;
             for s in 0..substeps {
                 let w = (s + 1) as f64 / substeps as f64;
-                let cmd: Vec<f64> = (0..dof)
-                    .map(|i| previous[i] + (qdot[i] - previous[i]) * w)
-                    .collect();
                 for i in 0..dof {
+                    cmd[i] = previous[i] + (qdot[i] - previous[i]) * w;
                     q[i] = (q[i] + cmd[i] * h).clamp(lower[i], upper[i]);
                 }
                 writeln!(out, "{}", json!({"t": t + s as f64 * h, "qdot_radps": cmd}))?;

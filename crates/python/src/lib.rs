@@ -538,16 +538,13 @@ impl PyPolicy {
                 "observations of shape {shape:?}, expected (n, {od})"
             )));
         }
-        let rows = obs.as_array().to_owned();
+        // A row-major copy, so that the GIL can be released while the policy runs.
+        let rows: Vec<f32> = obs.as_array().iter().copied().collect();
         let mut out = vec![0.0f32; shape[0] * ad];
         let policy = &mut self.policy;
         py.detach(|| -> veer_rl::Result<()> {
-            let mut row = vec![0.0f32; od];
-            for (r, a) in rows.outer_iter().zip(out.chunks_exact_mut(ad)) {
-                for (d, &v) in row.iter_mut().zip(r.iter()) {
-                    *d = v;
-                }
-                policy.act_into(&row, a)?;
+            for (row, a) in rows.chunks_exact(od).zip(out.chunks_exact_mut(ad)) {
+                policy.act_into(row, a)?;
             }
             Ok(())
         })
