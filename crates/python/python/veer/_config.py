@@ -5,7 +5,10 @@ from __future__ import annotations
 import json
 import math
 import os
-from typing import Any, Mapping, Optional, Union
+from typing import Any, Mapping, Optional, Tuple, Union
+
+import numpy as np
+from gymnasium import spaces
 
 from . import _veer
 
@@ -76,3 +79,14 @@ def check_seed(seed: Any) -> Optional[int]:
     if not 0 <= seed < 2**64:
         raise ValueError(f"seed must be in [0, 2**64), got {seed}")
     return seed
+
+
+def box_spaces(bounds) -> Tuple[spaces.Box, spaces.Box]:
+    """The observation and action spaces (``float32`` Gymnasium boxes) of the Rust side's
+    ``bounds()``: observation low, high, action low, high."""
+    obs_lo, obs_hi, act_lo, act_hi = bounds
+
+    def box(lo, hi) -> spaces.Box:
+        return spaces.Box(np.array(lo, np.float32), np.array(hi, np.float32), dtype=np.float32)
+
+    return box(obs_lo, obs_hi), box(act_lo, act_hi)

@@ -7,10 +7,9 @@ from typing import Any, Mapping, Optional
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
 from . import _veer
-from ._config import PathLike, check_seed, resolve_config
+from ._config import PathLike, box_spaces, check_seed, resolve_config
 
 
 class KukaDynamicObstaclesEnv(gym.Env):
@@ -55,13 +54,7 @@ class KukaDynamicObstaclesEnv(gym.Env):
             geometry=geometry,
         )
         self._env = _veer.Env(json.dumps(self.config))
-        obs_lo, obs_hi, act_lo, act_hi = self._env.bounds()
-        self.observation_space = spaces.Box(
-            np.array(obs_lo, np.float32), np.array(obs_hi, np.float32), dtype=np.float32
-        )
-        self.action_space = spaces.Box(
-            np.array(act_lo, np.float32), np.array(act_hi, np.float32), dtype=np.float32
-        )
+        self.observation_space, self.action_space = box_spaces(self._env.bounds())
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config["dt_s"])}
         self.render_mode = render_mode
         self.render_width = int(render_width)

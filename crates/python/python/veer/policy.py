@@ -5,14 +5,12 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Any, Optional, Tuple, Union
+from typing import Any, Optional, Tuple
 
 import numpy as np
-from gymnasium import spaces
 
 from . import _veer
-
-PathLike = Union[str, "os.PathLike[str]"]
+from ._config import PathLike, box_spaces
 
 
 class Policy:
@@ -26,13 +24,7 @@ class Policy:
 
     def __init__(self, path: PathLike):
         self._policy = _veer.Policy(os.fspath(path))
-        obs_lo, obs_hi, act_lo, act_hi = self._policy.bounds()
-        self.observation_space = spaces.Box(
-            np.array(obs_lo, np.float32), np.array(obs_hi, np.float32), dtype=np.float32
-        )
-        self.action_space = spaces.Box(
-            np.array(act_lo, np.float32), np.array(act_hi, np.float32), dtype=np.float32
-        )
+        self.observation_space, self.action_space = box_spaces(self._policy.bounds())
         config = self._policy.env_config
         self.env_config: Optional[dict] = json.loads(config) if config else None
 

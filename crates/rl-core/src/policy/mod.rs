@@ -124,7 +124,9 @@ impl ActorPolicy {
                     l.in_dim
                 )));
             }
-            if l.out_dim == 0 || l.weight.len() != l.in_dim * l.out_dim || l.bias.len() != l.out_dim
+            if l.out_dim == 0
+                || l.in_dim.checked_mul(l.out_dim) != Some(l.weight.len())
+                || l.bias.len() != l.out_dim
             {
                 return Err(bad(format!(
                     "layer {i}: weight of {} and bias of {} values for {} x {}",

@@ -134,7 +134,11 @@ pub fn read(bytes: &[u8]) -> Result<Exported> {
             .iter()
             .find_map(|f| f.bytes(9))
             .ok_or_else(|| bad(format!("initializer {name} has no raw data")))?;
-        if raw.len() != 4 * dims.iter().product::<usize>() {
+        let bytes_needed = dims
+            .iter()
+            .try_fold(1usize, |n, &d| n.checked_mul(d))
+            .and_then(|n| n.checked_mul(4));
+        if bytes_needed != Some(raw.len()) {
             return Err(bad(format!(
                 "initializer {name}: {} bytes for {dims:?}",
                 raw.len()
@@ -368,4 +372,30 @@ fn fields(buf: &[u8]) -> std::result::Result<Vec<Field<'_>>, String> {
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An initializer whose stated shape overflows, or does not match its bytes, is an error,
+    /// not a panic or a misread.
+    #[test]
+    fn a_tensor_shape_that_does_not_fit_its_bytes_is_refused() {
+        for dims in [vec![usize::MAX / 2, 4], vec![3, 3]] {
+            let mut t = Vec::new();
+            for &d in &dims {
+                varint_field(&mut t, 1, d as u64);
+            }
+            varint_field(&mut t, 2, FLOAT as u64);
+            string(&mut t, 8, "w");
+            message(&mut t, 9, &[0u8; 16]);
+            let mut graph = Vec::new();
+            message(&mut graph, 5, &t);
+            let mut model = Vec::new();
+            message(&mut model, 7, &graph);
+            let err = read(&model).unwrap_err().to_string();
+            assert!(err.contains("initializer w"), "{err}");
+        }
+    }
 }
