@@ -57,7 +57,7 @@ impl Callback for Progress {
         _run: &TrainerView<'_>,
     ) -> veer::rl::Result<Control> {
         self.bar.set_position(step.num_timesteps);
-        if let Some(e) = step.episode {
+        if let Some(e) = step.episodes.last() {
             self.last_return = e.episode_return;
             self.bar
                 .set_message(format!("return {:.1}", self.last_return));

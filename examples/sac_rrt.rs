@@ -6,6 +6,7 @@
 //! cargo run --release --example sac_rrt -- --paper         # the paper's literal configuration
 //! cargo run --release --example sac_rrt -- --steps 2000    # a first look, about a minute
 //! cargo run --release --example sac_rrt -- --guidance residual --seed 1
+//! cargo run --release --example sac_rrt -- --n-envs 4 --gradient-steps 2   # 4 copies, ratio 1/2
 //! ```
 //!
 //! Trains with a progress bar, evaluates the deterministic policy on 100 episodes, writes the run
@@ -60,6 +61,13 @@ struct Args {
     /// the best measured with RRT guidance, none with other guidance.
     #[arg(long)]
     variant: Option<String>,
+    /// Copies of the scene stepped per iteration (default 1; docs/results.md measures 4 and 8).
+    #[arg(long, default_value_t = 1)]
+    n_envs: usize,
+    /// Gradient steps per iteration (default 1): the update-to-data ratio is
+    /// gradient_steps / n_envs.
+    #[arg(long, default_value_t = 1)]
+    gradient_steps: u64,
 }
 
 #[allow(unsafe_code)]
@@ -76,6 +84,7 @@ fn run() -> Result<()> {
     let guidance = parse_guidance(&args.guidance)?;
     let mut config = RunConfig::paper(Algo::Sac, guidance, args.seed);
     config.total_steps = args.steps;
+    config.set_loop(Some(args.n_envs), Some(args.gradient_steps), None);
     let variant = match (&args.variant, args.paper, guidance) {
         (Some(v), _, _) => Some(v.as_str()),
         (None, false, GuidanceMode::Rrt) => {

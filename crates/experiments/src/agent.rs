@@ -49,16 +49,17 @@ impl Agent {
         })
     }
 
-    /// Trains until `total_steps` steps since the start of training.
+    /// Trains on `envs` (the configuration's `n_envs` copies) until `total_steps` steps since
+    /// the start of training.
     pub fn learn(
         &mut self,
-        env: &mut ArmEnv,
+        envs: &mut [ArmEnv],
         total_steps: u64,
         callbacks: &mut [&mut dyn Callback],
     ) -> Result<u64> {
         Ok(match self {
-            Agent::Sac(a) => a.learn(env, total_steps, callbacks)?,
-            Agent::Ddpg(a) => a.learn(env, total_steps, callbacks)?,
+            Agent::Sac(a) => a.learn_vec(envs, total_steps, callbacks)?,
+            Agent::Ddpg(a) => a.learn_vec(envs, total_steps, callbacks)?,
         })
     }
 

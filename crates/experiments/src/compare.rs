@@ -97,7 +97,7 @@ pub struct CompareOptions {
     pub seeds: u64,
     /// The first seed.
     pub first_seed: u64,
-    /// Runs at a time (each on one thread).
+    /// Runs at a time; each gets the machine's cores divided by `jobs` (at least one thread).
     pub jobs: usize,
     /// The configuration every run starts from (steps, schedule, environment, algorithms).
     pub base: RunConfig,
@@ -117,7 +117,7 @@ pub fn compare(opts: &CompareOptions) -> Result<(Vec<RunSummary>, ReportFiles)> 
         for scenario in &opts.scenarios {
             let mut c = scenario.config(&opts.base)?;
             c.seed = seed;
-            c.threads = 1;
+            c.threads = (veer_rl::default_threads() / opts.jobs.max(1)).max(1);
             jobs.push(c);
         }
     }

@@ -87,8 +87,10 @@ pub struct RunConfig {
     pub eval_seed: u64,
     /// Steps between checkpoints (0: only at the end).
     pub checkpoint_every_steps: u64,
-    /// Threads for the networks' matrix products (1 for parallel runs; 0: `VEER_THREADS`, else
-    /// every core). Results are the same bits at any count.
+    /// Threads for the networks' matrix products. Default 0: `VEER_THREADS`, else every core
+    /// (resolved to the number before a run starts, so `config.toml` records what ran);
+    /// `veer compare --jobs J` gives each run the cores divided by `J`. Results are the same bits
+    /// at any count.
     pub threads: usize,
     /// The environment (scene, reward, guidance).
     pub env: ArmEnvConfig,
@@ -112,7 +114,7 @@ pub struct RunConfig {
 /// velocities, no tracker; the RRT path reaches the agent through its observation, its reward
 /// and, in the `demo` ones, demonstrations), with what each changes. `docs/results.md` has
 /// their screening.
-pub const VARIANTS: [(&str, &str); 14] = [
+pub const VARIANTS: [(&str, &str); 15] = [
     (
         "fixedref",
         "the planner seeded the same at every reset: one reference path, a function of time",
@@ -143,6 +145,10 @@ pub const VARIANTS: [(&str, &str); 14] = [
     ),
     ("demo_bc_fixedref", "demo_bc with the fixedref reference"),
     (
+        "demo_bc_fixedref_bonus",
+        "demo_bc_fixedref with the success bonus at 100,000: three times what hovering at the success radius earns",
+    ),
+    (
         "demo_bc_fixedref_potential",
         "demo_bc_fixedref with the potential reward: arriving, not hovering, is what pays",
     ),
@@ -167,6 +173,11 @@ pub const VARIANTS: [(&str, &str); 14] = [
         "demo_bc_cbf with the residual at a quarter of full speed (residual mode)",
     ),
 ];
+
+/// The success bonus of `demo_bc_fixedref_bonus`: three times the `324 / (1 - 0.99) = 32,400`
+/// that hovering just outside the success radius earns a bootstrapping learner, where the
+/// default 40,000 is 1.23 times it, a margin a critic's errors erase.
+pub const HOVER_PROOF_BONUS: f64 = 100_000.0;
 
 /// Applies the named variant of [`VARIANTS`] to `config` and names it so.
 pub fn apply_variant(config: &mut RunConfig, name: &str) -> Result<()> {
@@ -200,6 +211,7 @@ pub fn apply_variant(config: &mut RunConfig, name: &str) -> Result<()> {
             }
         }
         "demo_bc_fixedref"
+        | "demo_bc_fixedref_bonus"
         | "demo_bcq_fixedref"
         | "demo_bc_fixedref_potential"
         | "demo_bcheavy_fixedref" => {
@@ -208,6 +220,9 @@ pub fn apply_variant(config: &mut RunConfig, name: &str) -> Result<()> {
             if name == "demo_bcheavy_fixedref" {
                 config.sac.demo.bc_weight = 2.0;
                 config.ddpg.demo.bc_weight = 2.0;
+            }
+            if name == "demo_bc_fixedref_bonus" {
+                config.env.reward.success_bonus = HOVER_PROOF_BONUS;
             }
             if name == "demo_bc_fixedref_potential" {
                 config.env.reward.position_shaping = veer_env::PositionShaping::Potential;
@@ -236,7 +251,7 @@ impl Default for RunConfig {
             final_eval_episodes: 100,
             eval_seed: 1_000_000,
             checkpoint_every_steps: 5_000,
-            threads: 1,
+            threads: 0,
             env: ArmEnvConfig::paper().with_guidance(GuidanceMode::Rrt),
             sac: SacConfig::paper(),
             ddpg: DdpgConfig::paper(),
@@ -313,10 +328,14 @@ impl RunConfig {
     }
 
     /// Copies the run's seed into the algorithm's config, names the collision geometry
-    /// ([`veer_env::ArmEnvConfig::resolve_geometry`]) and checks every value.
+    /// ([`veer_env::ArmEnvConfig::resolve_geometry`]) and the thread count
+    /// ([`veer_rl::default_threads`] for 0), and checks every value.
     pub fn resolved(mut self) -> Result<Self> {
         self.sac.seed = self.seed;
         self.ddpg.seed = self.seed;
+        if self.threads == 0 {
+            self.threads = veer_rl::default_threads();
+        }
         self.env.resolve_geometry();
         if self.total_steps == 0 {
             return Err(Error::Config("total_steps must be at least 1".into()));
@@ -374,6 +393,38 @@ impl RunConfig {
         self.env.validate()?;
         self.check_memory()?;
         Ok(self)
+    }
+
+    /// Sets the algorithm's `n_envs`, `gradient_steps` and `batch_size` where given.
+    pub fn set_loop(
+        &mut self,
+        n_envs: Option<usize>,
+        gradient_steps: Option<u64>,
+        batch_size: Option<usize>,
+    ) {
+        let (n, g, b) = match self.algo {
+            Algo::Sac => (
+                &mut self.sac.n_envs,
+                &mut self.sac.gradient_steps,
+                &mut self.sac.batch_size,
+            ),
+            Algo::Ddpg => (
+                &mut self.ddpg.n_envs,
+                &mut self.ddpg.gradient_steps,
+                &mut self.ddpg.batch_size,
+            ),
+        };
+        *n = n_envs.unwrap_or(*n);
+        *g = gradient_steps.unwrap_or(*g);
+        *b = batch_size.unwrap_or(*b);
+    }
+
+    /// Copies of the environment the algorithm's loop steps per iteration (`n_envs`).
+    pub fn n_envs(&self) -> usize {
+        match self.algo {
+            Algo::Sac => self.sac.n_envs,
+            Algo::Ddpg => self.ddpg.n_envs,
+        }
     }
 
     /// The algorithm's `(name, buffer_size, batch_size, net_arch)`.

@@ -30,7 +30,8 @@ pub const METRICS_CSV: &str = "metrics.csv";
 pub const METRICS_JSONL: &str = "metrics.jsonl";
 /// One [`EvalStats`] per line.
 pub const EVAL_JSONL: &str = "eval.jsonl";
-/// `step,wall_s,steps_per_s` at every checkpoint (wall time summed over resumed sessions).
+/// `step,wall_s,steps_per_s` at every evaluation (before it runs) and checkpoint (wall time
+/// summed over resumed sessions).
 pub const TIMING_CSV: &str = "timing.csv";
 /// The checkpoint folder.
 pub const CHECKPOINTS: &str = "checkpoints";
@@ -337,17 +338,25 @@ impl RunLogger {
         self.tb.flush()
     }
 
-    fn checkpoint(&mut self, step: u64, run: &TrainerView<'_>) -> Result<()> {
+    /// Appends `step`'s line to `timing.csv`, once per step.
+    fn timing_line(&mut self, step: u64) -> Result<()> {
+        let (s0, t0) = self.last_timing;
+        if step == s0 && t0 > 0.0 {
+            return Ok(());
+        }
         let wall = self.wall_s();
         let elapsed = self.started.elapsed().as_secs_f64();
-        let (s0, t0) = self.last_timing;
         let sps = if elapsed > t0 {
             (step - s0) as f64 / (elapsed - t0)
         } else {
             0.0
         };
         self.last_timing = (step, elapsed);
-        self.timing.line(&format!("{step},{wall:.3},{sps:.2}"))?;
+        self.timing.line(&format!("{step},{wall:.3},{sps:.2}"))
+    }
+
+    fn checkpoint(&mut self, step: u64, run: &TrainerView<'_>) -> Result<()> {
+        self.timing_line(step)?;
         for a in [
             &mut self.csv,
             &mut self.jsonl,
@@ -376,7 +385,7 @@ impl Callback for RunLogger {
     fn on_step(&mut self, step: &StepInfo<'_>, run: &TrainerView<'_>) -> veer_rl::Result<Control> {
         let s = step.num_timesteps;
         let wrap = veer_rl::Error::callback::<Error>;
-        if let Some(e) = step.episode {
+        for e in step.episodes {
             let m = e.metrics();
             let v: Vec<(&str, f64)> = m.iter().map(|(k, x)| (k.as_str(), *x)).collect();
             self.record(s, &v).map_err(wrap)?;
@@ -395,7 +404,8 @@ impl Callback for RunLogger {
             self.record(s, &v).map_err(wrap)?;
         }
         let sch = self.schedule;
-        if sch.eval_every_steps > 0 && s.is_multiple_of(sch.eval_every_steps) {
+        if step.crossed(sch.eval_every_steps) {
+            self.timing_line(s).map_err(wrap)?;
             let ev = evaluate(
                 run.policy(),
                 &mut self.eval_env,
@@ -421,13 +431,11 @@ impl Callback for RunLogger {
             self.evals.line(&line).map_err(wrap)?;
             self.last_eval = Some(st.success_rate);
         }
-        if (sch.checkpoint_every_steps > 0 && s.is_multiple_of(sch.checkpoint_every_steps))
-            || s == sch.total_steps
-        {
+        if step.crossed(sch.checkpoint_every_steps) || s >= sch.total_steps {
             self.checkpoint(s, run).map_err(wrap)?;
         }
         self.bar.set_position(s);
-        if s.is_multiple_of(100) || step.episode.is_some() {
+        if step.crossed(100) || !step.episodes.is_empty() {
             let n = self.recent_success.len().max(1) as f64;
             let train = 100.0 * self.recent_success.iter().sum::<f64>() / n;
             let eval = self

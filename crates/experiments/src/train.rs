@@ -241,7 +241,9 @@ pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
         }
     };
     veer_rl::set_num_threads(config.threads);
-    let mut env = ArmEnv::new(config.env.clone())?;
+    let mut envs = (0..config.n_envs())
+        .map(|_| ArmEnv::new(config.env.clone()))
+        .collect::<std::result::Result<Vec<_>, _>>()?;
     let eval_env = ArmEnv::new(config.env.clone())?;
     let mut agent = match resume_point(&dir, &config)? {
         Some(ckpt) => {
@@ -272,9 +274,9 @@ pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
                 dir.display(),
                 config.total_steps
             ));
-            let mut agent = Agent::new(&config, &env)?;
+            let mut agent = Agent::new(&config, &envs[0])?;
             if config.demo_episodes > 0 {
-                let demos = agent.collect_demonstrations(&mut env, config.demo_episodes)?;
+                let demos = agent.collect_demonstrations(&mut envs[0], config.demo_episodes)?;
                 write_json(&dir.join(DEMOS_JSON), &demos)?;
             }
             agent
@@ -300,7 +302,7 @@ pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
         bar.clone(),
         start,
     )?;
-    agent.learn(&mut env, config.total_steps, &mut [&mut logger])?;
+    agent.learn(&mut envs, config.total_steps, &mut [&mut logger])?;
     let wall_s = logger.wall_s();
     bar.set_message("final evaluation");
     agent.save(&dir.join(MODEL))?;

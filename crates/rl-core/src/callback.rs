@@ -1,4 +1,5 @@
-//! Callbacks: called after every environment step; `on_step` may stop training.
+//! Callbacks: called after every iteration of the loop (one environment step of every copy);
+//! `on_step` may stop training.
 
 use std::path::PathBuf;
 
@@ -42,19 +43,31 @@ impl EpisodeEnd {
     }
 }
 
-/// What happened in the step just taken.
+/// What happened in the iteration just taken (one step of each copy of the environment).
 #[derive(Debug, Clone, Copy)]
 pub struct StepInfo<'a> {
-    /// Environment steps taken so far (including this one).
+    /// Environment steps taken so far, over all copies (including this iteration's).
     pub num_timesteps: u64,
+    /// Environment steps this iteration took (the number of copies).
+    pub new_timesteps: u64,
     /// Gradient steps taken so far.
     pub num_updates: u64,
     /// Episodes finished so far.
     pub num_episodes: u64,
-    /// The episode this step finished, if any.
-    pub episode: Option<&'a EpisodeEnd>,
+    /// The episodes this iteration finished, in copy order.
+    pub episodes: &'a [EpisodeEnd],
     /// Update metrics, every `log_interval_updates` updates.
     pub update_metrics: Option<&'a [(&'static str, f64)]>,
+}
+
+impl StepInfo<'_> {
+    /// True when this iteration reached or passed a multiple of `every` steps (never for 0): with
+    /// one copy, when `num_timesteps` is a multiple of `every`.
+    pub fn crossed(&self, every: u64) -> bool {
+        every > 0
+            && (self.num_timesteps - self.new_timesteps.min(self.num_timesteps)) / every
+                < self.num_timesteps / every
+    }
 }
 
 /// A training callback (Stable-Baselines3's `BaseCallback`).
@@ -64,8 +77,8 @@ pub trait Callback {
         Ok(())
     }
 
-    /// Called after every environment step (and its updates). Return [`Control::Stop`] to end
-    /// training.
+    /// Called after every iteration (each copy's step, and the updates). Return
+    /// [`Control::Stop`] to end training.
     fn on_step(&mut self, step: &StepInfo<'_>, run: &TrainerView<'_>) -> Result<Control>;
 
     /// Called once when a `learn` call ends.
@@ -118,7 +131,7 @@ impl<E: Environment> EvalCallback<E> {
 
 impl<E: Environment> Callback for EvalCallback<E> {
     fn on_step(&mut self, step: &StepInfo<'_>, run: &TrainerView<'_>) -> Result<Control> {
-        if self.every_steps == 0 || !step.num_timesteps.is_multiple_of(self.every_steps) {
+        if !step.crossed(self.every_steps) {
             return Ok(Control::Continue);
         }
         let r = evaluate(
@@ -173,7 +186,7 @@ impl CheckpointCallback {
 
 impl Callback for CheckpointCallback {
     fn on_step(&mut self, step: &StepInfo<'_>, run: &TrainerView<'_>) -> Result<Control> {
-        if self.every_steps > 0 && step.num_timesteps.is_multiple_of(self.every_steps) {
+        if step.crossed(self.every_steps) {
             run.save_checkpoint(&self.dir.join("latest"), self.with_buffer)?;
             if self.keep_all {
                 run.save_checkpoint(
@@ -210,7 +223,7 @@ impl StopOnThreshold {
 
 impl Callback for StopOnThreshold {
     fn on_step(&mut self, step: &StepInfo<'_>, _run: &TrainerView<'_>) -> Result<Control> {
-        if let Some(e) = step.episode {
+        for e in step.episodes {
             self.recent.push_back(e.episode_return);
             if self.recent.len() > self.window {
                 self.recent.pop_front();
@@ -250,7 +263,7 @@ impl MetricsCallback {
 
 impl Callback for MetricsCallback {
     fn on_step(&mut self, step: &StepInfo<'_>, _run: &TrainerView<'_>) -> Result<Control> {
-        if let Some(e) = step.episode {
+        for e in step.episodes {
             let m = e.metrics();
             let v: Vec<(&str, f64)> = m.iter().map(|(k, x)| (k.as_str(), *x)).collect();
             for s in &mut self.sinks {

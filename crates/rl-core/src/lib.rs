@@ -76,8 +76,8 @@ pub use space::BoxSpace;
 pub use team::Team;
 pub use toy::{ToyReach, ToyReachError};
 pub use trainer::{
-    DemoSummary, LoopConfig, OffPolicyAgent, OffPolicyTrainer, TRAINER_JSON, Teacher, TrainState,
-    TrainerView, demo_episode_seed, rng_stream, streams,
+    CopyEpisode, DemoSummary, LoopConfig, OffPolicyAgent, OffPolicyTrainer, TRAINER_JSON, Teacher,
+    TrainState, TrainerView, demo_episode_seed, rng_stream, streams,
 };
 
 static NUM_THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
@@ -92,17 +92,23 @@ pub fn set_num_threads(threads: usize) {
 
 /// The threads the networks' matrix products use (see [`set_num_threads`]).
 pub fn num_threads() -> usize {
-    static DEFAULT: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
     match NUM_THREADS.load(std::sync::atomic::Ordering::Relaxed) {
-        0 => *DEFAULT.get_or_init(|| {
-            std::env::var("VEER_THREADS")
-                .ok()
-                .and_then(|t| t.parse().ok())
-                .filter(|&t| t > 0)
-                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        }),
+        0 => default_threads(),
         n => n,
     }
+}
+
+/// The thread count `0` stands for: `VEER_THREADS` if set to a positive number, else every core
+/// of the machine.
+pub fn default_threads() -> usize {
+    static DEFAULT: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *DEFAULT.get_or_init(|| {
+        std::env::var("VEER_THREADS")
+            .ok()
+            .and_then(|t| t.parse().ok())
+            .filter(|&t| t > 0)
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+    })
 }
 
 /// Re-export of candle's core crate, so downstream crates use the same version.

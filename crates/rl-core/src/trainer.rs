@@ -66,10 +66,15 @@ pub struct LoopConfig {
     pub learning_starts: u64,
     /// Minibatch size.
     pub batch_size: usize,
-    /// Environment steps between training rounds.
+    /// Iterations between training rounds; an iteration steps every copy once (one step with
+    /// one copy), as Stable-Baselines3 counts `train_freq` for vectorised environments.
     pub train_freq: u64,
     /// Gradient steps per training round.
     pub gradient_steps: u64,
+    /// Copies of the environment stepped per iteration ([`OffPolicyTrainer::learn_vec`]).
+    /// The update-to-data ratio is `gradient_steps / (train_freq * n_envs)`. Default 1.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub n_envs: usize,
     /// Replay buffer capacity (transitions).
     pub buffer_size: usize,
     /// Metrics of the update are reported every this many updates.
@@ -81,22 +86,36 @@ pub struct LoopConfig {
     pub demo_batch_share: Option<f64>,
 }
 
-/// Everything besides weights, optimiser state and buffer that a resumed run needs to continue
-/// bit-identically.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TrainState {
-    /// Environment steps taken.
-    pub num_timesteps: u64,
-    /// Gradient steps taken.
-    pub num_updates: u64,
-    /// Episodes finished.
-    pub num_episodes: u64,
-    /// Action-selection stream.
-    pub rng_action: ChaCha8Rng,
-    /// Minibatch stream.
-    pub rng_batch: ChaCha8Rng,
-    /// Update-noise stream.
-    pub rng_update: ChaCha8Rng,
+impl LoopConfig {
+    /// Gradient steps the loop has taken after `num_timesteps` environment steps: `gradient_steps`
+    /// after every `train_freq`-th iteration once `num_timesteps > learning_starts`.
+    pub fn updates_after(&self, num_timesteps: u64) -> u64 {
+        let iterations = num_timesteps / self.n_envs.max(1) as u64;
+        let before = self.learning_starts / self.n_envs.max(1) as u64;
+        if num_timesteps <= self.learning_starts {
+            return 0;
+        }
+        (iterations / self.train_freq).saturating_sub(before / self.train_freq)
+            * self.gradient_steps
+    }
+
+    /// Gradient steps per environment step: `gradient_steps / (train_freq * n_envs)`.
+    pub fn update_to_data_ratio(&self) -> f64 {
+        self.gradient_steps as f64 / (self.train_freq as f64 * self.n_envs.max(1) as f64)
+    }
+}
+
+fn one() -> usize {
+    1
+}
+
+fn is_one(n: &usize) -> bool {
+    *n == 1
+}
+
+/// One copy's episode under way, as a resumed run needs it.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct CopyEpisode {
     /// True while an episode is under way.
     pub in_episode: bool,
     /// The reset seed of the current episode.
@@ -110,6 +129,89 @@ pub struct TrainState {
     pub episode_return: f64,
     /// Steps so far in the current episode.
     pub episode_length: u64,
+}
+
+/// Everything besides weights, optimiser state and buffer that a resumed run needs to continue
+/// bit-identically.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(from = "TrainStateFile", into = "TrainStateFile")]
+pub struct TrainState {
+    /// Environment steps taken.
+    pub num_timesteps: u64,
+    /// Gradient steps taken.
+    pub num_updates: u64,
+    /// Episodes finished.
+    pub num_episodes: u64,
+    /// Action-selection stream.
+    pub rng_action: ChaCha8Rng,
+    /// Minibatch stream.
+    pub rng_batch: ChaCha8Rng,
+    /// Update-noise stream.
+    pub rng_update: ChaCha8Rng,
+    /// Each copy's episode under way (one per copy, at least one).
+    pub copies: Vec<CopyEpisode>,
+}
+
+/// [`TrainState`] as `trainer.json` holds it: copy 0's episode at the top level (the layout of
+/// a one-copy run), the other copies' in `more_copies`.
+#[derive(Clone, Serialize, Deserialize)]
+struct TrainStateFile {
+    num_timesteps: u64,
+    num_updates: u64,
+    num_episodes: u64,
+    rng_action: ChaCha8Rng,
+    rng_batch: ChaCha8Rng,
+    rng_update: ChaCha8Rng,
+    in_episode: bool,
+    episode_seed: u64,
+    episode_actions: Vec<f32>,
+    #[serde(with = "f64_bits")]
+    episode_return: f64,
+    episode_length: u64,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    more_copies: Vec<CopyEpisode>,
+}
+
+impl From<TrainStateFile> for TrainState {
+    fn from(f: TrainStateFile) -> Self {
+        let first = CopyEpisode {
+            in_episode: f.in_episode,
+            episode_seed: f.episode_seed,
+            episode_actions: f.episode_actions,
+            episode_return: f.episode_return,
+            episode_length: f.episode_length,
+        };
+        TrainState {
+            num_timesteps: f.num_timesteps,
+            num_updates: f.num_updates,
+            num_episodes: f.num_episodes,
+            rng_action: f.rng_action,
+            rng_batch: f.rng_batch,
+            rng_update: f.rng_update,
+            copies: std::iter::once(first).chain(f.more_copies).collect(),
+        }
+    }
+}
+
+impl From<TrainState> for TrainStateFile {
+    fn from(s: TrainState) -> Self {
+        let mut copies = s.copies.into_iter();
+        let first = copies.next().unwrap_or_default();
+        TrainStateFile {
+            num_timesteps: s.num_timesteps,
+            num_updates: s.num_updates,
+            num_episodes: s.num_episodes,
+            rng_action: s.rng_action,
+            rng_batch: s.rng_batch,
+            rng_update: s.rng_update,
+            in_episode: first.in_episode,
+            episode_seed: first.episode_seed,
+            episode_actions: first.episode_actions,
+            episode_return: first.episode_return,
+            episode_length: first.episode_length,
+            more_copies: copies.collect(),
+        }
+    }
 }
 
 /// Serialises an `f64` as its IEEE-754 bit pattern (`u64`), exactly.
@@ -126,8 +228,8 @@ mod f64_bits {
 }
 
 impl TrainState {
-    /// The state at the start of training with `seed`.
-    pub fn new(seed: u64) -> Self {
+    /// The state at the start of training with `seed`, for `n_envs` copies (at least one).
+    pub fn new(seed: u64, n_envs: usize) -> Self {
         Self {
             num_timesteps: 0,
             num_updates: 0,
@@ -135,11 +237,7 @@ impl TrainState {
             rng_action: rng_stream(seed, streams::ACTION),
             rng_batch: rng_stream(seed, streams::BATCH),
             rng_update: rng_stream(seed, streams::UPDATE),
-            in_episode: false,
-            episode_seed: 0,
-            episode_actions: Vec::new(),
-            episode_return: 0.0,
-            episode_length: 0,
+            copies: vec![CopyEpisode::default(); n_envs.max(1)],
         }
     }
 }
@@ -196,10 +294,11 @@ pub fn demo_episode_seed(seed: u64, i: u64) -> u64 {
 /// The off-policy loop: collects transitions into a [`ReplayBuffer`], trains the agent, calls
 /// the callbacks, and checkpoints or resumes exactly.
 ///
-/// Order per environment step (Stable-Baselines3): act (uniform random before
-/// `learning_starts`), step, store `(obs, scaled action, reward, next_obs, terminated)`, and when
-/// `num_timesteps > learning_starts` and `num_timesteps % train_freq == 0`, take
-/// `gradient_steps` updates; then the callbacks run.
+/// Order per iteration (Stable-Baselines3), over [`LoopConfig::n_envs`] copies: each copy acts
+/// (uniform random before `learning_starts`), steps and stores `(obs, scaled action, reward,
+/// next_obs, terminated)`; when `num_timesteps > learning_starts` and the iteration count is a
+/// multiple of `train_freq`, `gradient_steps` updates follow; then the callbacks run. With one
+/// copy an iteration is one environment step.
 #[derive(Debug, Clone)]
 pub struct OffPolicyTrainer {
     /// Loop settings.
@@ -251,14 +350,14 @@ impl TrainerView<'_> {
 impl OffPolicyTrainer {
     /// A trainer for observations of `obs_dim` and actions of `act_dim`.
     pub fn new(config: LoopConfig, obs_dim: usize, act_dim: usize) -> Result<Self> {
-        if config.batch_size == 0 || config.train_freq == 0 {
+        if config.batch_size == 0 || config.train_freq == 0 || config.n_envs == 0 {
             return Err(Error::InvalidConfig {
-                field: "batch_size/train_freq",
+                field: "batch_size/train_freq/n_envs",
                 reason: "must be at least 1".into(),
             });
         }
         let buffer = ReplayBuffer::new(obs_dim, act_dim, config.buffer_size)?;
-        let state = TrainState::new(config.seed);
+        let state = TrainState::new(config.seed, config.n_envs);
         Ok(Self {
             config,
             buffer,
@@ -384,7 +483,7 @@ impl OffPolicyTrainer {
 
     /// The counters agree with each other and with the buffer: `num_updates` is what the loop
     /// takes in `num_timesteps` steps, the buffer holds the last `num_timesteps` transitions (up
-    /// to its capacity), the current episode's actions fill its steps.
+    /// to its capacity), each copy's current episode's actions fill its steps.
     fn check_counters(&self, dir: &Path, with_buffer: bool) -> Result<()> {
         let (c, s) = (&self.config, &self.state);
         let bad = |reason: String| {
@@ -394,12 +493,20 @@ impl OffPolicyTrainer {
             })
         };
         let n = s.num_timesteps;
-        let rounds = (n / c.train_freq).saturating_sub(c.learning_starts / c.train_freq);
-        let updates = if n > c.learning_starts {
-            rounds * c.gradient_steps
-        } else {
-            0
-        };
+        let copies = c.n_envs as u64;
+        if s.copies.len() != c.n_envs {
+            return bad(format!(
+                "{} copies' episodes for n_envs {}",
+                s.copies.len(),
+                c.n_envs
+            ));
+        }
+        if !n.is_multiple_of(copies) {
+            return bad(format!(
+                "num_timesteps {n} is not a whole number of iterations of {copies} copies"
+            ));
+        }
+        let updates = c.updates_after(n);
         if s.num_updates != updates {
             return bad(format!(
                 "num_updates {} does not follow from num_timesteps {n} (expected {updates})",
@@ -414,18 +521,21 @@ impl OffPolicyTrainer {
             ));
         }
         let act = self.buffer.act_dim() as u64;
-        if s.in_episode && s.episode_actions.len() as u64 != s.episode_length * act {
-            return bad(format!(
-                "the current episode has {} steps but {} action values",
-                s.episode_length,
-                s.episode_actions.len()
-            ));
-        }
-        if s.episode_length > n {
-            return bad(format!(
-                "episode_length {} exceeds num_timesteps {n}",
-                s.episode_length
-            ));
+        for (i, e) in s.copies.iter().enumerate() {
+            if e.in_episode && e.episode_actions.len() as u64 != e.episode_length * act {
+                return bad(format!(
+                    "copy {i}'s episode has {} steps but {} action values",
+                    e.episode_length,
+                    e.episode_actions.len()
+                ));
+            }
+            if e.episode_length > n / copies {
+                return bad(format!(
+                    "copy {i}'s episode_length {} exceeds its {} steps",
+                    e.episode_length,
+                    n / copies
+                ));
+            }
         }
         Ok(())
     }
@@ -541,30 +651,37 @@ impl OffPolicyTrainer {
         Ok(summary)
     }
 
-    fn start_episode<E: Environment>(&mut self, env: &mut E) -> Result<Vec<f32>> {
+    /// Starts copy `i`'s next episode on `env`. Its reset seed is `splitmix64(seed ^
+    /// splitmix64(k))` with `k` the episodes started before it (finished ones plus the other
+    /// copies' under way), so with one copy episode `k` is the `k`-th of the run.
+    fn start_episode<E: Environment>(&mut self, i: usize, env: &mut E) -> Result<Vec<f32>> {
         let s = &mut self.state;
-        s.episode_seed = splitmix64(self.config.seed ^ splitmix64(s.num_episodes));
-        s.in_episode = true;
-        s.episode_actions.clear();
-        s.episode_return = 0.0;
-        s.episode_length = 0;
-        env.reset(Some(s.episode_seed)).map_err(Error::environment)
+        let under_way = s.copies.iter().filter(|c| c.in_episode).count() as u64;
+        let seed = splitmix64(self.config.seed ^ splitmix64(s.num_episodes + under_way));
+        let c = &mut s.copies[i];
+        c.episode_seed = seed;
+        c.in_episode = true;
+        c.episode_actions.clear();
+        c.episode_return = 0.0;
+        c.episode_length = 0;
+        env.reset(Some(seed)).map_err(Error::environment)
     }
 
-    /// Brings `env` back to the current episode's state by resetting with its seed and
-    /// replaying its actions; returns the current observation.
-    fn replay_episode<E: Environment>(&mut self, env: &mut E) -> Result<Vec<f32>> {
+    /// Brings `env` back to copy `i`'s current episode by resetting with its seed and replaying
+    /// its actions; returns the current observation.
+    fn replay_episode<E: Environment>(&mut self, i: usize, env: &mut E) -> Result<Vec<f32>> {
         let act_dim = env.action_space().dim();
+        let c = &self.state.copies[i];
         let mut obs = env
-            .reset(Some(self.state.episode_seed))
+            .reset(Some(c.episode_seed))
             .map_err(Error::environment)?;
-        if act_dim == 0 || !self.state.episode_actions.len().is_multiple_of(act_dim) {
+        if act_dim == 0 || !c.episode_actions.len().is_multiple_of(act_dim) {
             return Err(Error::BadCheckpoint {
                 path: TRAINER_JSON.into(),
-                reason: "episode actions do not match the action space".into(),
+                reason: format!("copy {i}'s episode actions do not match the action space"),
             });
         }
-        for a in self.state.episode_actions.chunks(act_dim) {
+        for a in c.episode_actions.chunks(act_dim) {
             let s = env.step(a).map_err(Error::environment)?;
             if s.done() {
                 return Err(Error::BadCheckpoint {
@@ -577,9 +694,10 @@ impl OffPolicyTrainer {
         Ok(obs)
     }
 
-    /// Trains until `num_timesteps == total_steps` (counted from the start of training, so a
-    /// resumed run given the same total stops at the same step), or a callback stops it.
-    /// Returns the number of environment steps taken in this call.
+    /// Trains on one environment until `num_timesteps == total_steps` (counted from the start of
+    /// training, so a resumed run given the same total stops at the same step), or a callback
+    /// stops it. Returns the number of environment steps taken in this call. The same as
+    /// [`OffPolicyTrainer::learn_vec`] with one copy.
     pub fn learn<E: Environment, A: OffPolicyAgent>(
         &mut self,
         agent: &mut A,
@@ -587,8 +705,38 @@ impl OffPolicyTrainer {
         total_steps: u64,
         callbacks: &mut [&mut dyn Callback],
     ) -> Result<u64> {
-        self.check_spaces(env)?;
-        let act_space = env.action_space().clone();
+        self.learn_vec(agent, std::slice::from_mut(env), total_steps, callbacks)
+    }
+
+    /// Trains on `envs`, [`LoopConfig::n_envs`] copies of one environment, until `num_timesteps`
+    /// reaches `total_steps` or a callback stops it (Stable-Baselines3's off-policy loop on a
+    /// vectorised environment). Each iteration picks every copy's action (in copy order, from
+    /// the action stream), steps each copy, stores their transitions in copy order, counts
+    /// `n_envs` steps, takes `gradient_steps` updates after every `train_freq`-th iteration once
+    /// `num_timesteps > learning_starts`, starts the next episode of every copy that ended, and
+    /// calls the callbacks once. A run stops at the first whole iteration at or past
+    /// `total_steps`. Returns the environment steps taken in this call.
+    pub fn learn_vec<E: Environment, A: OffPolicyAgent>(
+        &mut self,
+        agent: &mut A,
+        envs: &mut [E],
+        total_steps: u64,
+        callbacks: &mut [&mut dyn Callback],
+    ) -> Result<u64> {
+        let n = envs.len();
+        if n != self.config.n_envs || self.state.copies.len() != n {
+            return Err(Error::InvalidConfig {
+                field: "n_envs",
+                reason: format!(
+                    "the loop is configured for {} copies but was given {n} environments",
+                    self.config.n_envs
+                ),
+            });
+        }
+        for env in envs.iter() {
+            self.check_spaces(env)?;
+        }
+        let act_space = envs[0].action_space().clone();
         let act_dim = act_space.dim();
         if !act_space.is_bounded() {
             return Err(Error::InvalidSpace {
@@ -602,50 +750,70 @@ impl OffPolicyTrainer {
             })?;
         }
         let start_step = self.state.num_timesteps;
-        let mut obs = if self.state.in_episode {
-            self.replay_episode(env)?
-        } else {
-            self.start_episode(env)?
-        };
+        let mut obs = Vec::with_capacity(n);
+        for (i, env) in envs.iter_mut().enumerate() {
+            obs.push(if self.state.copies[i].in_episode {
+                self.replay_episode(i, env)?
+            } else {
+                self.start_episode(i, env)?
+            });
+        }
         let mut a_env = vec![0.0f32; act_dim];
+        let mut ended: Vec<EpisodeEnd> = Vec::new();
+        let mut done = vec![false; n];
         let mut sps_t0 = Instant::now();
         let mut sps_steps = 0u64;
         let mut stopped = false;
         while self.state.num_timesteps < total_steps && !stopped {
-            let a_scaled: Vec<f32> = if self.state.num_timesteps < self.config.learning_starts {
-                (0..act_dim)
-                    .map(|_| self.state.rng_action.random_range(-1.0f32..=1.0))
-                    .collect()
-            } else {
-                agent.explore(&obs, &mut self.state.rng_action)?
-            };
-            if let Some(index) = a_scaled.iter().position(|x| !x.is_finite()) {
-                return Err(Error::Diverged {
-                    step: self.state.num_timesteps,
-                    index,
-                });
+            let warm_up = self.state.num_timesteps < self.config.learning_starts;
+            ended.clear();
+            for (i, env) in envs.iter_mut().enumerate() {
+                let a_scaled: Vec<f32> = if warm_up {
+                    (0..act_dim)
+                        .map(|_| self.state.rng_action.random_range(-1.0f32..=1.0))
+                        .collect()
+                } else {
+                    agent.explore(&obs[i], &mut self.state.rng_action)?
+                };
+                if let Some(index) = a_scaled.iter().position(|x| !x.is_finite()) {
+                    return Err(Error::Diverged {
+                        step: self.state.num_timesteps,
+                        index,
+                    });
+                }
+                act_space.unscale_into(&a_scaled, &mut a_env);
+                let step = env.step(&a_env).map_err(Error::environment)?;
+                self.buffer.push(
+                    &obs[i],
+                    &a_scaled,
+                    step.reward as f32,
+                    &step.obs,
+                    step.terminated,
+                )?;
+                let c = &mut self.state.copies[i];
+                c.episode_return += step.reward;
+                c.episode_length += 1;
+                c.episode_actions.extend_from_slice(&a_env);
+                done[i] = step.done();
+                if done[i] {
+                    c.in_episode = false;
+                    ended.push(EpisodeEnd {
+                        episode_return: c.episode_return,
+                        length: c.episode_length,
+                        terminated: step.terminated,
+                        info: env.episode_info(),
+                    });
+                }
+                obs[i] = step.obs;
             }
-            act_space.unscale_into(&a_scaled, &mut a_env);
-            let step = env.step(&a_env).map_err(Error::environment)?;
-            self.buffer.push(
-                &obs,
-                &a_scaled,
-                step.reward as f32,
-                &step.obs,
-                step.terminated,
-            )?;
-            let s = &mut self.state;
-            s.num_timesteps += 1;
-            s.episode_return += step.reward;
-            s.episode_length += 1;
-            s.episode_actions.extend_from_slice(&a_env);
-            sps_steps += 1;
-            let done = step.done();
-            obs = step.obs;
+            self.state.num_timesteps += n as u64;
+            self.state.num_episodes += ended.len() as u64;
+            sps_steps += n as u64;
 
             let mut update_metrics: Option<Vec<(&'static str, f64)>> = None;
-            if s.num_timesteps > self.config.learning_starts
-                && s.num_timesteps.is_multiple_of(self.config.train_freq)
+            let iteration = self.state.num_timesteps / n as u64;
+            if self.state.num_timesteps > self.config.learning_starts
+                && iteration.is_multiple_of(self.config.train_freq)
             {
                 for _ in 0..self.config.gradient_steps {
                     match &self.demos {
@@ -682,32 +850,23 @@ impl OffPolicyTrainer {
                     }
                 }
             }
-            let episode = if done {
-                let info = env.episode_info();
-                let s = &mut self.state;
-                s.num_episodes += 1;
-                s.in_episode = false;
-                Some(EpisodeEnd {
-                    episode_return: s.episode_return,
-                    length: s.episode_length,
-                    terminated: step.terminated,
-                    info,
-                })
-            } else {
-                None
-            };
+            // Start the next episodes before the callbacks, so that a checkpoint taken by a
+            // callback resumes into the same episodes.
+            if self.state.num_timesteps < total_steps {
+                for (i, env) in envs.iter_mut().enumerate() {
+                    if done[i] {
+                        obs[i] = self.start_episode(i, env)?;
+                    }
+                }
+            }
             let info = StepInfo {
                 num_timesteps: self.state.num_timesteps,
+                new_timesteps: n as u64,
                 num_updates: self.state.num_updates,
                 num_episodes: self.state.num_episodes,
-                episode: episode.as_ref(),
+                episodes: &ended,
                 update_metrics: update_metrics.as_deref(),
             };
-            // Start the next episode before the callbacks, so that a checkpoint taken by a
-            // callback resumes into the same episode.
-            if done && self.state.num_timesteps < total_steps {
-                obs = self.start_episode(env)?;
-            }
             let view = TrainerView {
                 agent: &*agent,
                 trainer: self,

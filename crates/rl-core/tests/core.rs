@@ -497,6 +497,7 @@ fn divergence_is_reported_as_such() {
         batch_size: 4,
         train_freq: 1,
         gradient_steps: 1,
+        n_envs: 1,
         buffer_size: 100,
         log_interval_updates: 0,
         demo_batch_share: None,
@@ -510,4 +511,184 @@ fn divergence_is_reported_as_such() {
         "{e:?}"
     );
     assert!(!e.to_string().contains("environment"), "{e}");
+}
+
+/// Counts what the loop asks of an agent.
+#[derive(Default)]
+struct Counting {
+    updates: usize,
+}
+
+impl veer_rl::Policy for Counting {
+    fn act(
+        &self,
+        _obs: &[f32],
+        _deterministic: bool,
+        _rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> veer_rl::Result<Vec<f32>> {
+        Ok(vec![0.0])
+    }
+}
+
+impl veer_rl::OffPolicyAgent for Counting {
+    fn explore(
+        &self,
+        _obs: &[f32],
+        _rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> veer_rl::Result<Vec<f32>> {
+        Ok(vec![0.5])
+    }
+    fn update(
+        &mut self,
+        _batch: &veer_rl::Batch,
+        _rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> veer_rl::Result<Vec<(&'static str, f64)>> {
+        self.updates += 1;
+        Ok(Vec::new())
+    }
+    fn save_model(&self, _dir: &std::path::Path) -> veer_rl::Result<()> {
+        Ok(())
+    }
+    fn load_model(&mut self, _dir: &std::path::Path) -> veer_rl::Result<()> {
+        Ok(())
+    }
+}
+
+/// `explore` counts through a `Cell`, since the trait takes `&self`.
+struct CountingExplore(Counting, std::cell::Cell<usize>);
+
+impl veer_rl::Policy for CountingExplore {
+    fn act(
+        &self,
+        obs: &[f32],
+        deterministic: bool,
+        rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> veer_rl::Result<Vec<f32>> {
+        self.0.act(obs, deterministic, rng)
+    }
+}
+
+impl veer_rl::OffPolicyAgent for CountingExplore {
+    fn explore(&self, obs: &[f32], rng: &mut rand_chacha::ChaCha8Rng) -> veer_rl::Result<Vec<f32>> {
+        self.1.set(self.1.get() + 1);
+        self.0.explore(obs, rng)
+    }
+    fn update(
+        &mut self,
+        batch: &veer_rl::Batch,
+        rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> veer_rl::Result<Vec<(&'static str, f64)>> {
+        self.0.update(batch, rng)
+    }
+    fn save_model(&self, dir: &std::path::Path) -> veer_rl::Result<()> {
+        self.0.save_model(dir)
+    }
+    fn load_model(&mut self, dir: &std::path::Path) -> veer_rl::Result<()> {
+        self.0.load_model(dir)
+    }
+}
+
+/// ToyReach that records the seeds it is reset with.
+struct SeedLog(veer_rl::ToyReach, std::rc::Rc<std::cell::RefCell<Vec<u64>>>);
+
+impl veer_rl::Environment for SeedLog {
+    type Error = <veer_rl::ToyReach as veer_rl::Environment>::Error;
+    fn observation_space(&self) -> &veer_rl::BoxSpace {
+        self.0.observation_space()
+    }
+    fn action_space(&self) -> &veer_rl::BoxSpace {
+        self.0.action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>, Self::Error> {
+        self.1.borrow_mut().extend(seed);
+        self.0.reset(seed)
+    }
+    fn step(&mut self, action: &[f32]) -> Result<veer_rl::Step, Self::Error> {
+        self.0.step(action)
+    }
+}
+
+/// Records the steps at which callbacks see evaluations and episodes.
+#[derive(Default)]
+struct Crossings {
+    every_10: Vec<u64>,
+    episodes: usize,
+    calls: usize,
+}
+
+impl veer_rl::Callback for Crossings {
+    fn on_step(
+        &mut self,
+        step: &veer_rl::StepInfo<'_>,
+        _run: &veer_rl::TrainerView<'_>,
+    ) -> veer_rl::Result<veer_rl::Control> {
+        self.calls += 1;
+        self.episodes += step.episodes.len();
+        if step.crossed(10) {
+            self.every_10.push(step.num_timesteps);
+        }
+        Ok(veer_rl::Control::Continue)
+    }
+}
+
+/// Stable-Baselines3's schedule for vectorised environments, counted by hand: with 3 copies,
+/// `train_freq` 2 iterations, 1 gradient step and `learning_starts` 10, 60 steps are 20
+/// iterations; iterations starting below step 10 (0, 3, 6, 9) act at random; updates follow
+/// iterations 4, 6, ..., 20 (the first whose count of steps, 12, passes 10): 9 of them. Every
+/// reset seed is distinct, the first three are episodes 0, 1, 2 of the run's seed, and
+/// callbacks run once per iteration, seeing a multiple of 10 crossed at 12, 21, 30, ...
+#[test]
+fn vectorised_loop_follows_sb3s_schedule() {
+    let seeds = std::rc::Rc::new(std::cell::RefCell::new(Vec::new()));
+    let mut envs: Vec<SeedLog> = (0..3)
+        .map(|_| {
+            let mut toy = veer_rl::ToyReach::default();
+            toy.max_steps = 7;
+            SeedLog(toy, seeds.clone())
+        })
+        .collect();
+    let config = veer_rl::LoopConfig {
+        seed: 5,
+        learning_starts: 10,
+        batch_size: 4,
+        train_freq: 2,
+        gradient_steps: 1,
+        n_envs: 3,
+        buffer_size: 1000,
+        log_interval_updates: 0,
+        demo_batch_share: None,
+    };
+    assert_eq!(config.updates_after(60), 9);
+    assert!((config.update_to_data_ratio() - 1.0 / 6.0).abs() < 1e-12);
+    let mut trainer = veer_rl::OffPolicyTrainer::new(config, 1, 1).unwrap();
+    let mut agent = CountingExplore(Counting::default(), std::cell::Cell::new(0));
+    let mut cb = Crossings::default();
+    let taken = trainer
+        .learn_vec(&mut agent, &mut envs, 60, &mut [&mut cb])
+        .unwrap();
+    assert_eq!(taken, 60);
+    assert_eq!(agent.0.updates, 9);
+    assert_eq!(trainer.state.num_updates, 9);
+    assert_eq!(agent.1.get(), 60 - 4 * 3);
+    assert_eq!(trainer.buffer.len(), 60);
+    assert_eq!(cb.calls, 20);
+    assert_eq!(cb.every_10, vec![12, 21, 30, 42, 51, 60]);
+    // 20 steps per copy in episodes of 7: 2 ended per copy.
+    assert_eq!(cb.episodes, 6);
+    assert_eq!(trainer.state.num_episodes, 6);
+    let seeds = seeds.borrow();
+    let expected: Vec<u64> = (0..3)
+        .map(|k| veer_rl::trainer::splitmix64(5 ^ veer_rl::trainer::splitmix64(k)))
+        .collect();
+    assert_eq!(&seeds[..3], &expected[..]);
+    assert_eq!(seeds.len(), 9);
+    let distinct: std::collections::BTreeSet<u64> = seeds.iter().copied().collect();
+    assert_eq!(distinct.len(), seeds.len());
+
+    // The wrong number of copies is an error, not a panic.
+    let mut one = vec![SeedLog(veer_rl::ToyReach::default(), Default::default())];
+    let e = trainer
+        .learn_vec(&mut agent, &mut one, 90, &mut [])
+        .unwrap_err();
+    assert!(e.to_string().contains("n_envs"), "{e}");
 }

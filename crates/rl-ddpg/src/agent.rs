@@ -37,10 +37,13 @@ pub struct DdpgConfig {
     pub tau: f64,
     /// Discount factor. Default 0.99.
     pub gamma: f64,
-    /// Environment steps between training rounds. Default 1.
+    /// Iterations (one step of every copy) between training rounds. Default 1.
     pub train_freq: u64,
     /// Gradient steps per training round. Default 1.
     pub gradient_steps: u64,
+    /// Copies of the environment stepped per iteration (`Ddpg::learn_vec`); the update-to-data
+    /// ratio is `gradient_steps / (train_freq * n_envs)`. Default 1.
+    pub n_envs: usize,
     /// Standard deviation of the Gaussian exploration noise added to the `[-1, 1]`-scaled
     /// action (then clipped to `[-1, 1]`). Default 0.1.
     pub action_noise_std: f64,
@@ -66,6 +69,7 @@ impl Default for DdpgConfig {
             gamma: 0.99,
             train_freq: 1,
             gradient_steps: 1,
+            n_envs: 1,
             action_noise_std: 0.1,
             net_arch: vec![400, 300],
             seed: 0,
@@ -91,8 +95,8 @@ impl DdpgConfig {
     /// Checks every field (`InvalidConfig` names the first bad one).
     pub fn validate(&self) -> Result<()> {
         let bad = |field: &'static str, reason: String| Err(Error::InvalidConfig { field, reason });
-        if self.batch_size == 0 || self.train_freq == 0 {
-            return bad("batch_size/train_freq", "must be at least 1".into());
+        if self.batch_size == 0 || self.train_freq == 0 || self.n_envs == 0 {
+            return bad("batch_size/train_freq/n_envs", "must be at least 1".into());
         }
         self.demo.validate()?;
         if !(0.0..=1.0).contains(&self.gamma) {
@@ -468,6 +472,7 @@ impl Ddpg {
             batch_size: config.batch_size,
             train_freq: config.train_freq,
             gradient_steps: config.gradient_steps,
+            n_envs: config.n_envs,
             buffer_size: config.buffer_size,
             log_interval_updates: config.log_interval_updates,
             demo_batch_share: config.demo.batch_share,
@@ -492,6 +497,18 @@ impl Ddpg {
     ) -> Result<u64> {
         self.trainer
             .learn(&mut self.nets, env, total_steps, callbacks)
+    }
+
+    /// Trains on `envs`, `config.n_envs` copies of one environment stepped together
+    /// ([`veer_rl::OffPolicyTrainer::learn_vec`]). Returns the steps taken.
+    pub fn learn_vec<E: Environment>(
+        &mut self,
+        envs: &mut [E],
+        total_steps: u64,
+        callbacks: &mut [&mut dyn Callback],
+    ) -> Result<u64> {
+        self.trainer
+            .learn_vec(&mut self.nets, envs, total_steps, callbacks)
     }
 
     /// The action for `obs` in the environment's units: the actor's output when

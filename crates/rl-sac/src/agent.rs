@@ -626,6 +626,7 @@ impl Sac {
             batch_size: config.batch_size,
             train_freq: config.train_freq,
             gradient_steps: config.gradient_steps,
+            n_envs: config.n_envs,
             buffer_size: config.buffer_size,
             log_interval_updates: config.log_interval_updates,
             demo_batch_share: config.demo.batch_share,
@@ -652,6 +653,19 @@ impl Sac {
     ) -> Result<u64> {
         self.trainer
             .learn(&mut self.nets, env, total_steps, callbacks)
+    }
+
+    /// Trains on `envs`, `config.n_envs` copies of one environment stepped together
+    /// ([`veer_rl::OffPolicyTrainer::learn_vec`]): Stable-Baselines3's `n_envs`, with
+    /// `train_freq` counting iterations. Returns the steps taken.
+    pub fn learn_vec<E: Environment>(
+        &mut self,
+        envs: &mut [E],
+        total_steps: u64,
+        callbacks: &mut [&mut dyn Callback],
+    ) -> Result<u64> {
+        self.trainer
+            .learn_vec(&mut self.nets, envs, total_steps, callbacks)
     }
 
     /// The action for `obs` in the environment's units: `tanh(mean)` when `deterministic`, else

@@ -33,10 +33,13 @@ pub struct SacConfig {
     pub tau: f64,
     /// Discount factor. Default 0.99.
     pub gamma: f64,
-    /// Environment steps between training rounds. Default 1.
+    /// Iterations (one step of every copy) between training rounds. Default 1.
     pub train_freq: u64,
     /// Gradient steps per training round. Default 1.
     pub gradient_steps: u64,
+    /// Copies of the environment stepped per iteration (`Sac::learn_vec`); the update-to-data
+    /// ratio is `gradient_steps / (train_freq * n_envs)`. Default 1.
+    pub n_envs: usize,
     /// The entropy coefficient. Default automatic, starting at 1.0.
     pub ent_coef: EntCoef,
     /// Target entropy for automatic tuning; `None` means `-|A|` (the action dimension, negated).
@@ -70,6 +73,7 @@ impl Default for SacConfig {
             gamma: 0.99,
             train_freq: 1,
             gradient_steps: 1,
+            n_envs: 1,
             ent_coef: EntCoef::Auto { initial: 1.0 },
             target_entropy: None,
             target_update_interval: 1,
@@ -116,9 +120,13 @@ impl SacConfig {
                 format!("{} must be positive", self.learning_rate),
             );
         }
-        if self.batch_size == 0 || self.train_freq == 0 || self.target_update_interval == 0 {
+        if self.batch_size == 0
+            || self.train_freq == 0
+            || self.target_update_interval == 0
+            || self.n_envs == 0
+        {
             return bad(
-                "batch_size/train_freq/target_update_interval",
+                "batch_size/train_freq/target_update_interval/n_envs",
                 "must be at least 1".into(),
             );
         }

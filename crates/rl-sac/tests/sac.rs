@@ -580,3 +580,50 @@ fn damaged_or_edited_checkpoints_are_refused() {
         std::fs::remove_dir_all(tmpdir(name)).ok();
     }
 }
+
+/// A run of 4 copies at 2 gradient steps per iteration, killed mid-episode in every copy and
+/// resumed from its checkpoint, ends with the same weights and state as an uninterrupted one;
+/// the copies' episodes are in the checkpoint.
+#[test]
+fn vectorised_resume_is_bit_identical() {
+    let cfg = SacConfig {
+        n_envs: 4,
+        gradient_steps: 2,
+        ..small(12)
+    };
+    let envs = || -> Vec<ToyReach> { (0..4).map(|_| ToyReach::default()).collect() };
+    let new = |cfg: SacConfig| {
+        let env = ToyReach::default();
+        Sac::new(
+            cfg,
+            env.observation_space(),
+            env.action_space(),
+            &Device::Cpu,
+        )
+        .unwrap()
+    };
+    let mut full = new(cfg.clone());
+    assert_eq!(full.learn_vec(&mut envs(), 400, &mut []).unwrap(), 400);
+    assert_eq!(
+        full.trainer.state.num_updates,
+        full.trainer.config.updates_after(400)
+    );
+
+    let dir = tmpdir("vec-resume");
+    let mut first = new(cfg);
+    first.learn_vec(&mut envs(), 216, &mut []).unwrap(); // 54 steps per copy: mid-episode
+    assert!(first.trainer.state.copies.iter().all(|c| c.in_episode));
+    first.save_checkpoint(&dir, true).unwrap();
+    drop(first);
+    let mut resumed = Sac::load(&dir, &Device::Cpu).unwrap();
+    assert_eq!(resumed.trainer.state.copies.len(), 4);
+    resumed.learn_vec(&mut envs(), 400, &mut []).unwrap();
+    assert_eq!(weights(&full), weights(&resumed));
+    assert_eq!(full.trainer.state, resumed.trainer.state);
+    // One environment for a four-copy loop is refused.
+    let e = resumed
+        .learn(&mut ToyReach::default(), 500, &mut [])
+        .unwrap_err();
+    assert!(e.to_string().contains("n_envs"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}

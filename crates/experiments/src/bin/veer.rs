@@ -55,12 +55,26 @@ enum Command {
         /// Continue the newest unfinished run of this scenario and seed under --out.
         #[arg(long)]
         resume: bool,
-        /// Threads for the networks (0: all cores; default 1).
+        /// Threads for the networks (default 0: every core).
         #[arg(long)]
         threads: Option<usize>,
+        /// Copies of the scene stepped per iteration (sets sac.n_envs or ddpg.n_envs).
+        #[arg(long)]
+        n_envs: Option<usize>,
+        /// Gradient steps after every train_freq-th iteration (sets the algorithm's
+        /// gradient_steps; the update-to-data ratio is gradient_steps / (train_freq * n_envs)).
+        #[arg(long)]
+        gradient_steps: Option<u64>,
+        /// Minibatch size (sets the algorithm's batch_size).
+        #[arg(long)]
+        batch_size: Option<usize>,
+        /// Steps between evaluations (0: none).
+        #[arg(long)]
+        eval_every: Option<u64>,
         /// A named configuration of the paper's architecture, applied over --config: fixedref,
         /// potential, waypoint, tuned, extended, demo, demo_bc, demo_bc_fixedref,
-        /// demo_bc_fixedref_potential, demo_bcq_fixedref, demo_bcheavy_fixedref, cbf, demo_bc_cbf,
+        /// demo_bc_fixedref_bonus, demo_bc_fixedref_potential, demo_bcq_fixedref,
+        /// demo_bcheavy_fixedref, cbf, demo_bc_cbf,
         /// demo_bc_cbf_quarter.
         #[arg(long)]
         variant: Option<String>,
@@ -289,6 +303,10 @@ fn run(cli: Cli) -> Result<()> {
             out,
             resume,
             threads,
+            n_envs,
+            gradient_steps,
+            batch_size,
+            eval_every,
             variant,
             scenario,
         } => {
@@ -314,6 +332,10 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(t) = threads {
                 c.threads = t;
             }
+            if let Some(n) = eval_every {
+                c.eval_every_steps = n;
+            }
+            c.set_loop(n_envs, gradient_steps, batch_size);
             let s = veer_experiments::train(
                 c,
                 &TrainOptions {
