@@ -513,9 +513,10 @@ fn divergence_is_reported_as_such() {
     assert!(!e.to_string().contains("environment"), "{e}");
 }
 
-/// Counts what the loop asks of an agent.
+/// Counts what the loop asks of an agent (`explore` through a `Cell`: it takes `&self`).
 #[derive(Default)]
 struct Counting {
+    explored: std::cell::Cell<usize>,
     updates: usize,
 }
 
@@ -536,6 +537,7 @@ impl veer_rl::OffPolicyAgent for Counting {
         _obs: &[f32],
         _rng: &mut rand_chacha::ChaCha8Rng,
     ) -> veer_rl::Result<Vec<f32>> {
+        self.explored.set(self.explored.get() + 1);
         Ok(vec![0.5])
     }
     fn update(
@@ -551,40 +553,6 @@ impl veer_rl::OffPolicyAgent for Counting {
     }
     fn load_model(&mut self, _dir: &std::path::Path) -> veer_rl::Result<()> {
         Ok(())
-    }
-}
-
-/// `explore` counts through a `Cell`, since the trait takes `&self`.
-struct CountingExplore(Counting, std::cell::Cell<usize>);
-
-impl veer_rl::Policy for CountingExplore {
-    fn act(
-        &self,
-        obs: &[f32],
-        deterministic: bool,
-        rng: &mut rand_chacha::ChaCha8Rng,
-    ) -> veer_rl::Result<Vec<f32>> {
-        self.0.act(obs, deterministic, rng)
-    }
-}
-
-impl veer_rl::OffPolicyAgent for CountingExplore {
-    fn explore(&self, obs: &[f32], rng: &mut rand_chacha::ChaCha8Rng) -> veer_rl::Result<Vec<f32>> {
-        self.1.set(self.1.get() + 1);
-        self.0.explore(obs, rng)
-    }
-    fn update(
-        &mut self,
-        batch: &veer_rl::Batch,
-        rng: &mut rand_chacha::ChaCha8Rng,
-    ) -> veer_rl::Result<Vec<(&'static str, f64)>> {
-        self.0.update(batch, rng)
-    }
-    fn save_model(&self, dir: &std::path::Path) -> veer_rl::Result<()> {
-        self.0.save_model(dir)
-    }
-    fn load_model(&mut self, dir: &std::path::Path) -> veer_rl::Result<()> {
-        self.0.load_model(dir)
     }
 }
 
@@ -661,15 +629,15 @@ fn vectorised_loop_follows_sb3s_schedule() {
     assert_eq!(config.updates_after(60), 9);
     assert!((config.update_to_data_ratio() - 1.0 / 6.0).abs() < 1e-12);
     let mut trainer = veer_rl::OffPolicyTrainer::new(config, 1, 1).unwrap();
-    let mut agent = CountingExplore(Counting::default(), std::cell::Cell::new(0));
+    let mut agent = Counting::default();
     let mut cb = Crossings::default();
     let taken = trainer
         .learn_vec(&mut agent, &mut envs, 60, &mut [&mut cb])
         .unwrap();
     assert_eq!(taken, 60);
-    assert_eq!(agent.0.updates, 9);
+    assert_eq!(agent.updates, 9);
     assert_eq!(trainer.state.num_updates, 9);
-    assert_eq!(agent.1.get(), 60 - 4 * 3);
+    assert_eq!(agent.explored.get(), 60 - 4 * 3);
     assert_eq!(trainer.buffer.len(), 60);
     assert_eq!(cb.calls, 20);
     assert_eq!(cb.every_10, vec![12, 21, 30, 42, 51, 60]);
