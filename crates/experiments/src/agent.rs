@@ -12,6 +12,15 @@ use veer_sac::Sac;
 use crate::Result;
 use crate::config::{Algo, RunConfig};
 
+/// The first step a slowed demonstration can start lagging at.
+const LAG_FIRST_STEP: usize = 70;
+/// Slowed demonstrations start lagging within this many steps of [`LAG_FIRST_STEP`].
+const LAG_SPREAD_STEPS: usize = 40;
+/// Steps a slowed demonstration lags.
+const LAG_STEPS: usize = 30;
+/// The share of the tracker's command a slowed demonstration applies while it lags.
+const LAG_SCALE: f32 = 1.0 / 3.0;
+
 /// A trainable agent: SAC or DDPG.
 #[derive(Debug)]
 pub enum Agent {
@@ -63,12 +72,14 @@ impl Agent {
         })
     }
 
-    /// Runs `episodes` episodes of the RRT reference tracker on `env` and keeps them as the
+    /// Runs `episodes` episodes of the RRT reference tracker on `env`, then `lag_episodes` in
+    /// which its command is slowed (see [`RunConfig::demo_lag_episodes`]), and keeps them as the
     /// agent's demonstrations (see [`veer_rl::OffPolicyTrainer::collect_demonstrations`]).
     pub fn collect_demonstrations(
         &mut self,
         env: &mut ArmEnv,
         episodes: usize,
+        lag_episodes: usize,
     ) -> Result<veer_rl::DemoSummary> {
         let trainer = match self {
             Agent::Sac(a) => &mut a.trainer,
@@ -76,12 +87,23 @@ impl Agent {
         };
         // The tracker draws no random numbers; the generator is only the policy's signature.
         let mut rng = veer_rl::rng_stream(0, 0);
+        let mut episode: Option<usize> = None;
         let mut teacher = |env: &mut ArmEnv, _obs: &[f32], action: &mut [f32]| {
+            if env.step_index() == 0 {
+                episode = Some(episode.map_or(0, |e| e + 1));
+            }
             ScriptedPolicy::Reference
                 .act(env, &mut rng, action)
-                .map_err(veer_rl::Error::environment)
+                .map_err(veer_rl::Error::environment)?;
+            if let Some(k) = episode.and_then(|e| e.checked_sub(episodes)) {
+                let from = LAG_FIRST_STEP + (13 * k) % LAG_SPREAD_STEPS;
+                if (from..from + LAG_STEPS).contains(&env.step_index()) {
+                    action.iter_mut().for_each(|a| *a *= LAG_SCALE);
+                }
+            }
+            Ok(())
         };
-        Ok(trainer.collect_demonstrations(env, episodes, &mut teacher)?)
+        Ok(trainer.collect_demonstrations(env, episodes + lag_episodes, &mut teacher)?)
     }
 
     /// The critic's value of `action_scaled` (in `[-1, 1]`) at `obs` (`min(Q1, Q2)` for SAC).
@@ -134,5 +156,43 @@ impl Policy for Agent {
         rng: &mut ChaCha8Rng,
     ) -> veer_rl::Result<Vec<f32>> {
         self.policy().act(obs, deterministic, rng)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn demos(episodes: usize, lag: usize) -> (veer_rl::DemoSummary, usize) {
+        let mut config = RunConfig::default();
+        crate::config::apply_variant(&mut config, "demo_bc_fixedref").unwrap();
+        let config = config.resolved().unwrap();
+        let mut env = ArmEnv::new(config.env.clone()).unwrap();
+        let mut agent = Agent::new(&config, &env).unwrap();
+        let summary = agent
+            .collect_demonstrations(&mut env, episodes, lag)
+            .unwrap();
+        let Agent::Sac(sac) = &agent else {
+            unreachable!()
+        };
+        (summary, sac.trainer.demos.as_ref().map_or(0, |d| d.len()))
+    }
+
+    /// Slowed demonstrations come after the others and are longer (the arm falls behind the
+    /// timed reference), and they end before the time limit.
+    #[test]
+    fn slowed_demonstrations_lag_and_end_before_the_limit() {
+        let (plain, n_plain) = demos(2, 0);
+        let (with_lag, n_lag) = demos(2, 2);
+        assert_eq!(plain.episodes, 2);
+        assert_eq!(with_lag.episodes, 4);
+        assert_eq!(with_lag.terminated, 4, "{with_lag:?}");
+        assert_eq!(n_plain, plain.transitions);
+        // The slowed episodes are each longer than the plain ones on average.
+        assert!(
+            (n_lag - n_plain) > n_plain,
+            "slowed {} steps against plain {n_plain}",
+            n_lag - n_plain
+        );
     }
 }

@@ -105,6 +105,12 @@ pub struct RunConfig {
     /// and kept as demonstrations, which minibatches and the actor's loss then use as `sac.demo`
     /// or `ddpg.demo` say. The learned policy acts alone. Needs guidance. Default 0.
     pub demo_episodes: usize,
+    /// Episodes of the same tracker run after those, each slowed to a third of its command for
+    /// 30 steps from a step between 70 and 109 (the `k`-th from `70 + 13 k mod 40`), so that the
+    /// arm falls behind the timed reference and the tracker's catching up, and its drive to the
+    /// goal once the reference has ended, are in the demonstrations (DART's disturbed
+    /// demonstrations). Default 0.
+    pub demo_lag_episodes: usize,
     /// The scene's name: `paper`, `dynamic` or a scenario file's stem; a scene other than the
     /// paper's prefixes the scenario's name (`dynamic_sac_rrt_demo_bc`). Default `paper`.
     pub scene: String,
@@ -114,7 +120,7 @@ pub struct RunConfig {
 /// velocities, no tracker; the RRT path reaches the agent through its observation, its reward
 /// and, in the `demo` ones, demonstrations), with what each changes. `docs/results.md` has
 /// their screening.
-pub const VARIANTS: [(&str, &str); 15] = [
+pub const VARIANTS: [(&str, &str); 16] = [
     (
         "fixedref",
         "the planner seeded the same at every reset: one reference path, a function of time",
@@ -147,6 +153,10 @@ pub const VARIANTS: [(&str, &str); 15] = [
     (
         "demo_bc_fixedref_bonus",
         "demo_bc_fixedref with the success bonus at 100,000: three times what hovering at the success radius earns",
+    ),
+    (
+        "demo_bc_fixedref_lag",
+        "demo_bc_fixedref with 25 more tracker episodes slowed for 30 steps: lagging and catching up",
     ),
     (
         "demo_bc_fixedref_potential",
@@ -212,6 +222,7 @@ pub fn apply_variant(config: &mut RunConfig, name: &str) -> Result<()> {
         }
         "demo_bc_fixedref"
         | "demo_bc_fixedref_bonus"
+        | "demo_bc_fixedref_lag"
         | "demo_bcq_fixedref"
         | "demo_bc_fixedref_potential"
         | "demo_bcheavy_fixedref" => {
@@ -220,6 +231,9 @@ pub fn apply_variant(config: &mut RunConfig, name: &str) -> Result<()> {
             if name == "demo_bcheavy_fixedref" {
                 config.sac.demo.bc_weight = 2.0;
                 config.ddpg.demo.bc_weight = 2.0;
+            }
+            if name == "demo_bc_fixedref_lag" {
+                config.demo_lag_episodes = 25;
             }
             if name == "demo_bc_fixedref_bonus" {
                 config.env.reward.success_bonus = HOVER_PROOF_BONUS;
@@ -257,6 +271,7 @@ impl Default for RunConfig {
             ddpg: DdpgConfig::paper(),
             variant: None,
             demo_episodes: 0,
+            demo_lag_episodes: 0,
             scene: "paper".into(),
         }
     }
@@ -348,6 +363,12 @@ impl RunConfig {
         if self.final_eval_episodes == 0 {
             return Err(Error::Config(
                 "final_eval_episodes must be at least 1".into(),
+            ));
+        }
+        if self.demo_lag_episodes > 0 && self.demo_episodes == 0 {
+            return Err(Error::Config(
+                "demo_lag_episodes needs demo_episodes: they are added to the demonstrations"
+                    .into(),
             ));
         }
         if self.demo_episodes > 0 && self.guidance() == GuidanceMode::None {
@@ -453,7 +474,8 @@ impl RunConfig {
         let obs = 32 + 6 * self.env.obstacles.len() as u128;
         let act = 7u128;
         let row = 4 * (2 * obs + act + 2);
-        let demos = self.demo_episodes as u128 * self.env.max_steps as u128;
+        let demos =
+            (self.demo_episodes + self.demo_lag_episodes) as u128 * self.env.max_steps as u128;
         let mlp = |inputs: u128, out: u128| -> u128 {
             let mut last = inputs;
             let mut params = 0u128;

@@ -276,7 +276,11 @@ pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
             ));
             let mut agent = Agent::new(&config, &envs[0])?;
             if config.demo_episodes > 0 {
-                let demos = agent.collect_demonstrations(&mut envs[0], config.demo_episodes)?;
+                let demos = agent.collect_demonstrations(
+                    &mut envs[0],
+                    config.demo_episodes,
+                    config.demo_lag_episodes,
+                )?;
                 write_json(&dir.join(DEMOS_JSON), &demos)?;
             }
             agent

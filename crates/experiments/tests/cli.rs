@@ -67,13 +67,17 @@ fn only_run(out: &Path) -> PathBuf {
     runs[0].clone()
 }
 
-/// The steps of the last checkpoint recorded in timing.csv.
+/// The step of the latest checkpoint (its trainer.json; checkpoints are renamed into place).
 fn checkpointed_step(out: &Path) -> u64 {
     std::fs::read_dir(out)
         .ok()
         .and_then(|mut d| d.next())
-        .and_then(|e| std::fs::read_to_string(e.ok()?.path().join("timing.csv")).ok())
-        .and_then(|t| t.lines().last()?.split(',').next()?.parse().ok())
+        .and_then(|e| {
+            let p = e.ok()?.path().join("checkpoints/latest/trainer.json");
+            std::fs::read_to_string(p).ok()
+        })
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v["state"]["num_timesteps"].as_u64())
         .unwrap_or(0)
 }
 

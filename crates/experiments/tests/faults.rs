@@ -91,12 +91,17 @@ fn interrupted_run(root: &Path, config: &Path) -> PathBuf {
         .spawn()
         .unwrap();
     let t0 = Instant::now();
+    // The step of the latest checkpoint (its trainer.json; checkpoints are renamed into place).
     let reached = |out: &Path| {
         std::fs::read_dir(out)
             .ok()
             .and_then(|mut d| d.next())
-            .and_then(|e| std::fs::read_to_string(e.ok()?.path().join("timing.csv")).ok())
-            .and_then(|t| t.lines().last()?.split(',').next()?.parse::<u64>().ok())
+            .and_then(|e| {
+                let p = e.ok()?.path().join("checkpoints/latest/trainer.json");
+                std::fs::read_to_string(p).ok()
+            })
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v["state"]["num_timesteps"].as_u64())
             .unwrap_or(0)
     };
     while reached(&out) < 400 {
@@ -267,12 +272,12 @@ fn resume_refuses_what_it_cannot_continue_exactly() {
     std::fs::write(newer.join("summary.json"), b"{}").unwrap();
     let o = train(&config, &out, &["--resume"]).output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
-    let step = std::fs::read_to_string(base.join("timing.csv"))
-        .unwrap()
-        .lines()
-        .last()
-        .and_then(|l| l.split(',').next()?.parse::<u64>().ok())
-        .unwrap();
+    // The step of the checkpoint it continues from (timing.csv has evaluations' lines too).
+    let trainer: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(base.join("checkpoints/latest/trainer.json")).unwrap(),
+    )
+    .unwrap();
+    let step = trainer["state"]["num_timesteps"].as_u64().unwrap();
     let said = format!("resuming {} at step {step} of 4000", run.display());
     assert!(text(&o).contains(&said), "{said}: {}", text(&o));
     assert!(run.join("summary.json").is_file() && run.join("report.md").is_file());

@@ -73,7 +73,7 @@ enum Command {
         eval_every: Option<u64>,
         /// A named configuration of the paper's architecture, applied over --config: fixedref,
         /// potential, waypoint, tuned, extended, demo, demo_bc, demo_bc_fixedref,
-        /// demo_bc_fixedref_bonus, demo_bc_fixedref_potential, demo_bcq_fixedref,
+        /// demo_bc_fixedref_bonus, demo_bc_fixedref_lag, demo_bc_fixedref_potential, demo_bcq_fixedref,
         /// demo_bcheavy_fixedref, cbf, demo_bc_cbf,
         /// demo_bc_cbf_quarter.
         #[arg(long)]
