@@ -355,6 +355,13 @@ impl RunConfig {
         if self.total_steps == 0 {
             return Err(Error::Config("total_steps must be at least 1".into()));
         }
+        let copies = self.n_envs().max(1) as u64;
+        if !self.total_steps.is_multiple_of(copies) {
+            return Err(Error::Config(format!(
+                "total_steps {} is not a whole number of iterations of {copies} copies (n_envs)",
+                self.total_steps
+            )));
+        }
         if self.eval_every_steps > 0 && self.eval_episodes == 0 {
             return Err(Error::Config(
                 "eval_episodes must be at least 1 when eval_every_steps > 0".into(),
@@ -529,4 +536,23 @@ fn machine_memory_bytes() -> Option<u64> {
     let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
     let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     kib.checked_mul(1024)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A run of copies stops at whole iterations: a total that is not one is refused up front.
+    #[test]
+    fn total_steps_must_be_whole_iterations_of_the_copies() {
+        let mut c = RunConfig::default();
+        c.set_loop(Some(8), Some(2), None);
+        c.total_steps = 30_004;
+        let e = c.clone().resolved().unwrap_err();
+        assert!(e.to_string().contains("n_envs"), "{e}");
+        c.total_steps = 30_000;
+        let r = c.resolved().unwrap();
+        assert_eq!((r.n_envs(), r.sac.gradient_steps), (8, 2));
+        assert!(r.threads >= 1, "threads resolve to a number");
+    }
 }
