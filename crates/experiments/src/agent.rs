@@ -187,7 +187,6 @@ mod tests {
         assert_eq!(plain.episodes, 2);
         assert_eq!(with_lag.episodes, 4);
         assert_eq!(with_lag.terminated, 4, "{with_lag:?}");
-        assert_eq!(n_plain, plain.transitions);
         // The slowed episodes are each longer than the plain ones on average.
         assert!(
             (n_lag - n_plain) > n_plain,

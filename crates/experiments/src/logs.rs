@@ -341,7 +341,7 @@ impl RunLogger {
     /// Appends `step`'s line to `timing.csv`, once per step.
     fn timing_line(&mut self, step: u64) -> Result<()> {
         let (s0, t0) = self.last_timing;
-        if step == s0 && t0 > 0.0 {
+        if step == s0 {
             return Ok(());
         }
         let wall = self.wall_s();

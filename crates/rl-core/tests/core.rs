@@ -449,43 +449,6 @@ fn mixed_sampling_takes_the_share_and_marks_demo_rows() {
     );
 }
 
-/// An agent whose networks have diverged: every exploratory action is NaN.
-struct Diverged;
-
-impl veer_rl::Policy for Diverged {
-    fn act(
-        &self,
-        _obs: &[f32],
-        _deterministic: bool,
-        _rng: &mut rand_chacha::ChaCha8Rng,
-    ) -> veer_rl::Result<Vec<f32>> {
-        Ok(vec![f32::NAN])
-    }
-}
-
-impl veer_rl::OffPolicyAgent for Diverged {
-    fn explore(
-        &self,
-        _obs: &[f32],
-        _rng: &mut rand_chacha::ChaCha8Rng,
-    ) -> veer_rl::Result<Vec<f32>> {
-        Ok(vec![f32::NAN])
-    }
-    fn update(
-        &mut self,
-        _batch: &veer_rl::Batch,
-        _rng: &mut rand_chacha::ChaCha8Rng,
-    ) -> veer_rl::Result<Vec<(&'static str, f64)>> {
-        Ok(Vec::new())
-    }
-    fn save_model(&self, _dir: &std::path::Path) -> veer_rl::Result<()> {
-        Ok(())
-    }
-    fn load_model(&mut self, _dir: &std::path::Path) -> veer_rl::Result<()> {
-        Ok(())
-    }
-}
-
 /// A diverged policy stops training with an error that says so at the step it happened, not
 /// with one that blames the environment.
 #[test]
@@ -504,7 +467,7 @@ fn divergence_is_reported_as_such() {
     };
     let mut trainer = veer_rl::OffPolicyTrainer::new(config, 1, 1).unwrap();
     let e = trainer
-        .learn(&mut Diverged, &mut env, 50, &mut [])
+        .learn(&mut Counting::exploring(f32::NAN), &mut env, 50, &mut [])
         .unwrap_err();
     assert!(
         matches!(e, veer_rl::Error::Diverged { step: 10, index: 0 }),
@@ -513,11 +476,22 @@ fn divergence_is_reported_as_such() {
     assert!(!e.to_string().contains("environment"), "{e}");
 }
 
-/// Counts what the loop asks of an agent (`explore` through a `Cell`: it takes `&self`).
+/// Counts what the loop asks of an agent (`explore` through a `Cell`: it takes `&self`) and
+/// explores with one fixed action value.
 #[derive(Default)]
 struct Counting {
     explored: std::cell::Cell<usize>,
     updates: usize,
+    action: f32,
+}
+
+impl Counting {
+    fn exploring(action: f32) -> Self {
+        Counting {
+            action,
+            ..Counting::default()
+        }
+    }
 }
 
 impl veer_rl::Policy for Counting {
@@ -538,7 +512,7 @@ impl veer_rl::OffPolicyAgent for Counting {
         _rng: &mut rand_chacha::ChaCha8Rng,
     ) -> veer_rl::Result<Vec<f32>> {
         self.explored.set(self.explored.get() + 1);
-        Ok(vec![0.5])
+        Ok(vec![self.action])
     }
     fn update(
         &mut self,
@@ -629,7 +603,7 @@ fn vectorised_loop_follows_sb3s_schedule() {
     assert_eq!(config.updates_after(60), 9);
     assert!((config.update_to_data_ratio() - 1.0 / 6.0).abs() < 1e-12);
     let mut trainer = veer_rl::OffPolicyTrainer::new(config, 1, 1).unwrap();
-    let mut agent = Counting::default();
+    let mut agent = Counting::exploring(0.5);
     let mut cb = Crossings::default();
     let taken = trainer
         .learn_vec(&mut agent, &mut envs, 60, &mut [&mut cb])
