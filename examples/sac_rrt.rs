@@ -25,10 +25,11 @@ mod support;
 
 /// The configuration trained by default with RRT guidance, and why (docs/results.md).
 const DEFAULT_VARIANT: (&str, &str) = (
-    "demo_bc_fixedref",
+    "demo_bc_fixedref_dagger",
     "the paper's literal configuration reaches the target in 0% of episodes; this one \
-     (50 RRT-tracker demonstrations cloned, one reference path) reached 94%, 100% and 100% \
-     on seeds 0-2 at 100k steps",
+     (50 RRT-tracker demonstrations cloned, one reference path, and DAgger: the tracker's \
+     step from every state the learner visits joins them) reached 95% within 2,000 \
+     steps and ended at 100% on 7 fresh seeds at 20k-30k steps, never below 95% after",
 );
 
 /// mimalloc: a training allocates and frees large tensors thousands of times a second.

@@ -21,6 +21,14 @@ const LAG_STEPS: usize = 30;
 /// The share of the tracker's command a slowed demonstration applies while it lags.
 const LAG_SCALE: f32 = 1.0 / 3.0;
 
+/// The RRT reference tracker's action at `env`'s state: the teacher of demonstrations and of
+/// DAgger. It draws no random numbers; `rng` is only the policy's signature.
+fn tracker(env: &mut ArmEnv, rng: &mut ChaCha8Rng, action: &mut [f32]) -> veer_rl::Result<()> {
+    ScriptedPolicy::Reference
+        .act(env, rng, action)
+        .map_err(veer_rl::Error::environment)
+}
+
 /// A trainable agent: SAC or DDPG.
 #[derive(Debug)]
 pub enum Agent {
@@ -66,9 +74,13 @@ impl Agent {
         total_steps: u64,
         callbacks: &mut [&mut dyn Callback],
     ) -> Result<u64> {
+        // The tracker labels the learner's states when the configuration asks for DAgger.
+        let mut rng = veer_rl::rng_stream(0, 0);
+        let mut teacher =
+            |env: &mut ArmEnv, _obs: &[f32], action: &mut [f32]| tracker(env, &mut rng, action);
         Ok(match self {
-            Agent::Sac(a) => a.learn_vec(envs, total_steps, callbacks)?,
-            Agent::Ddpg(a) => a.learn_vec(envs, total_steps, callbacks)?,
+            Agent::Sac(a) => a.learn_vec_taught(envs, total_steps, callbacks, &mut teacher)?,
+            Agent::Ddpg(a) => a.learn_vec_taught(envs, total_steps, callbacks, &mut teacher)?,
         })
     }
 
@@ -85,16 +97,13 @@ impl Agent {
             Agent::Sac(a) => &mut a.trainer,
             Agent::Ddpg(a) => &mut a.trainer,
         };
-        // The tracker draws no random numbers; the generator is only the policy's signature.
         let mut rng = veer_rl::rng_stream(0, 0);
         let mut episode: Option<usize> = None;
         let mut teacher = |env: &mut ArmEnv, _obs: &[f32], action: &mut [f32]| {
             if env.step_index() == 0 {
                 episode = Some(episode.map_or(0, |e| e + 1));
             }
-            ScriptedPolicy::Reference
-                .act(env, &mut rng, action)
-                .map_err(veer_rl::Error::environment)?;
+            tracker(env, &mut rng, action)?;
             if let Some(k) = episode.and_then(|e| e.checked_sub(episodes)) {
                 let from = LAG_FIRST_STEP + (13 * k) % LAG_SPREAD_STEPS;
                 if (from..from + LAG_STEPS).contains(&env.step_index()) {

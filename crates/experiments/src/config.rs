@@ -120,7 +120,7 @@ pub struct RunConfig {
 /// velocities, no tracker; the RRT path reaches the agent through its observation, its reward
 /// and, in the `demo` ones, demonstrations), with what each changes. `docs/results.md` has
 /// their screening.
-pub const VARIANTS: [(&str, &str); 16] = [
+pub const VARIANTS: [(&str, &str); 17] = [
     (
         "fixedref",
         "the planner seeded the same at every reset: one reference path, a function of time",
@@ -153,6 +153,10 @@ pub const VARIANTS: [(&str, &str); 16] = [
     (
         "demo_bc_fixedref_bonus",
         "demo_bc_fixedref with the success bonus at 100,000: three times what hovering at the success radius earns",
+    ),
+    (
+        "demo_bc_fixedref_dagger",
+        "demo_bc_fixedref with DAgger: the tracker's step from every state the learner visits joins the demonstrations",
     ),
     (
         "demo_bc_fixedref_lag",
@@ -197,6 +201,7 @@ pub fn apply_variant(config: &mut RunConfig, name: &str) -> Result<()> {
             batch_share: bc.then_some(0.25),
             bc_weight: if bc { 0.4 } else { 0.0 },
             q_filter,
+            dagger_every: 0,
         };
         // Learning from the first step: the demonstrations are the warm-up.
         c.sac.learning_starts = 0;
@@ -221,6 +226,7 @@ pub fn apply_variant(config: &mut RunConfig, name: &str) -> Result<()> {
             }
         }
         "demo_bc_fixedref"
+        | "demo_bc_fixedref_dagger"
         | "demo_bc_fixedref_bonus"
         | "demo_bc_fixedref_lag"
         | "demo_bcq_fixedref"
@@ -231,6 +237,10 @@ pub fn apply_variant(config: &mut RunConfig, name: &str) -> Result<()> {
             if name == "demo_bcheavy_fixedref" {
                 config.sac.demo.bc_weight = 2.0;
                 config.ddpg.demo.bc_weight = 2.0;
+            }
+            if name == "demo_bc_fixedref_dagger" {
+                config.sac.demo.dagger_every = 1;
+                config.ddpg.demo.dagger_every = 1;
             }
             if name == "demo_bc_fixedref_lag" {
                 config.demo_lag_episodes = 25;

@@ -25,6 +25,15 @@ pub struct DemoConfig {
     /// Clone only the rows where the critic values the teacher's action above the policy's
     /// (Nair et al.'s Q-filter). Default true.
     pub q_filter: bool,
+    /// DAgger: every this many iterations of the loop, the teacher's transition from each
+    /// copy's state joins the demonstrations (see [`crate::LoopConfig::dagger_every`]), so that
+    /// cloning teaches the states the learner reaches. 0 turns it off. Default 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub dagger_every: u64,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 impl Default for DemoConfig {
@@ -33,6 +42,7 @@ impl Default for DemoConfig {
             batch_share: None,
             bc_weight: 0.0,
             q_filter: true,
+            dagger_every: 0,
         }
     }
 }
@@ -157,6 +167,7 @@ mod tests {
             batch_share: Some(0.5),
             bc_weight: 0.4,
             q_filter: true,
+            dagger_every: 0,
         };
         let a_pi = [0.1f32, -0.3, 0.5, 0.2, 0.7, -0.9];
         let a_demo = [0.0f32, 0.1, 0.4, -0.2, 0.7, 0.9];

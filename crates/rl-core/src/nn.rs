@@ -254,6 +254,14 @@ pub fn soft_update(pairs: &[(Var, Var)], tau: f64) -> Result<()> {
     if tau == 0.0 {
         return Ok(());
     }
+    // Two halves of about equal size at once: elementwise, so the same bits on one thread.
+    let sizes: Vec<usize> = pairs.iter().map(|(t, _)| t.elem_count()).collect();
+    let (a, b) = pairs.split_at(half_split(&sizes));
+    let (ra, rb) = crate::join(|| soft_update_pairs(a, tau), || soft_update_pairs(b, tau));
+    ra.and(rb)
+}
+
+fn soft_update_pairs(pairs: &[(Var, Var)], tau: f64) -> Result<()> {
     for (t, s) in pairs {
         if tau == 1.0 {
             t.set(&s.as_tensor().copy()?)?;
@@ -267,7 +275,39 @@ pub fn soft_update(pairs: &[(Var, Var)], tau: f64) -> Result<()> {
     Ok(())
 }
 
+/// The index that splits items of these sizes into a prefix and a rest of the most nearly
+/// equal totals (for work done in two parts at once).
+pub(crate) fn half_split(sizes: &[usize]) -> usize {
+    let total: usize = sizes.iter().sum();
+    let mut best = (total, 0);
+    let mut acc = 0;
+    for (i, &n) in sizes.iter().enumerate() {
+        acc += n;
+        let gap = acc.abs_diff(total - acc);
+        if gap < best.0 {
+            best = (gap, i + 1);
+        }
+    }
+    best.1
+}
+
 /// Copies every variable of `source` into `target` (paired by name): a hard update.
 pub fn hard_update(pairs: &[(Var, Var)]) -> Result<()> {
     soft_update(pairs, 1.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::half_split;
+
+    #[test]
+    fn half_split_balances_the_totals() {
+        // Twin critics' variables in name order: the split falls between the two.
+        let critic = [256, 5376, 256, 65536, 1, 256];
+        let twins: Vec<usize> = critic.iter().chain(&critic).copied().collect();
+        assert_eq!(half_split(&twins), 6);
+        assert_eq!(half_split(&[1, 1, 1, 9]), 3);
+        assert_eq!(half_split(&[]), 0);
+        assert_eq!(half_split(&[4]), 0);
+    }
 }

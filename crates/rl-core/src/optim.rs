@@ -47,6 +47,24 @@ struct Slot {
     moments: Moments,
 }
 
+/// One host Adam step of `slots`, each with its gradient from `grads` (skipped without one).
+fn step_host_slots(slots: &mut [Slot], grads: &[(&Var, &[f32])], p: AdamStep) -> Result<()> {
+    for slot in slots {
+        let id = slot.var.as_tensor().id();
+        let Some((_, g)) = grads.iter().find(|(v, _)| v.as_tensor().id() == id) else {
+            continue;
+        };
+        let Moments::Host(m, v) = &mut slot.moments else {
+            return Err(Error::InvalidConfig {
+                field: "device",
+                reason: "Adam::step_host needs CPU f32 variables".into(),
+            });
+        };
+        adam_inplace(&slot.var, g, m, v, p)?;
+    }
+    Ok(())
+}
+
 /// Adam over a named set of variables. Unlike candle's `AdamW`, its state (moments and step
 /// count) can be saved and restored, so a resumed training continues bit-identically. On CPU
 /// with f32 the update runs in place, without allocating.
@@ -157,23 +175,18 @@ impl Adam {
     }
 
     /// One Adam step with gradients given as host slices, paired with their variables
-    /// (variables without a gradient are skipped). CPU f32 variables only.
+    /// (variables without a gradient are skipped). CPU f32 variables only. The variables are
+    /// stepped in two halves of about equal size at once (see [`crate::join`]); the update is
+    /// elementwise, so the bits are the same on one thread.
     pub fn step_host(&mut self, grads: &[(&Var, &[f32])]) -> Result<()> {
         let p = self.next_step();
-        for slot in &mut self.slots {
-            let id = slot.var.as_tensor().id();
-            let Some((_, g)) = grads.iter().find(|(v, _)| v.as_tensor().id() == id) else {
-                continue;
-            };
-            let Moments::Host(m, v) = &mut slot.moments else {
-                return Err(Error::InvalidConfig {
-                    field: "device",
-                    reason: "Adam::step_host needs CPU f32 variables".into(),
-                });
-            };
-            adam_inplace(&slot.var, g, m, v, p)?;
-        }
-        Ok(())
+        let sizes: Vec<usize> = self.slots.iter().map(|s| s.var.elem_count()).collect();
+        let (a, b) = self.slots.split_at_mut(crate::nn::half_split(&sizes));
+        let (ra, rb) = crate::join(
+            || step_host_slots(a, grads, p),
+            || step_host_slots(b, grads, p),
+        );
+        ra.and(rb)
     }
 
     /// The state as named tensors (`{name}.m`, `{name}.v`, and `step_t` as a one-element u32

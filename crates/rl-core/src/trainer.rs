@@ -84,6 +84,13 @@ pub struct LoopConfig {
     /// `None`.
     #[serde(default)]
     pub demo_batch_share: Option<f64>,
+    /// DAgger (Ross et al. 2011) on top of the demonstrations: every this many iterations, each
+    /// copy's state is also handed to the teacher, whose transition from it (taken on a clone of
+    /// the environment) joins the demonstrations, so that they cover the states the learner
+    /// visits, not only the teacher's own ([`OffPolicyTrainer::learn_vec_taught`]). 0 (the
+    /// default) turns it off.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub dagger_every: u64,
 }
 
 impl LoopConfig {
@@ -111,6 +118,10 @@ fn one() -> usize {
 
 fn is_one(n: &usize) -> bool {
     *n == 1
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 /// One copy's episode under way, as a resumed run needs it.
@@ -255,6 +266,36 @@ struct TrainerFile {
 /// A demonstrator: writes the action for the environment's state (its observation given) into
 /// the last argument, in the environment's units.
 pub type Teacher<'a, E> = dyn FnMut(&mut E, &[f32], &mut [f32]) -> Result<()> + 'a;
+
+/// One step of `teacher` from `env`'s state (observation `obs`): its action, clipped to the
+/// action space, is applied and the transition (action scaled to `[-1, 1]`) pushed to `demos`.
+fn teacher_step<E: Environment>(
+    env: &mut E,
+    obs: &[f32],
+    teacher: &mut Teacher<'_, E>,
+    demos: &mut ReplayBuffer,
+) -> Result<crate::Step> {
+    let act_space = env.action_space().clone();
+    let mut a_env = vec![0.0f32; act_space.dim()];
+    let mut a_scaled = a_env.clone();
+    teacher(env, obs, &mut a_env)?;
+    act_space.scale_into(&a_env, &mut a_scaled);
+    a_scaled.iter_mut().for_each(|x| *x = x.clamp(-1.0, 1.0));
+    act_space.unscale_into(&a_scaled, &mut a_env);
+    let step = env.step(&a_env).map_err(Error::environment)?;
+    demos.push(
+        obs,
+        &a_scaled,
+        step.reward as f32,
+        &step.obs,
+        step.terminated,
+    )?;
+    Ok(step)
+}
+
+/// Labels a copy's state for DAgger: adds the teacher's transition from the environment's
+/// state (its observation given) to the demonstrations, leaving the environment as it was.
+type Labeller<'a, E> = dyn FnMut(&E, &[f32], &mut ReplayBuffer) -> Result<()> + 'a;
 
 /// The file of the demonstrations in a checkpoint.
 const DEMOS_BIN: &str = "demos.bin";
@@ -611,10 +652,8 @@ impl OffPolicyTrainer {
         teacher: &mut Teacher<'_, E>,
     ) -> Result<DemoSummary> {
         self.check_spaces(env)?;
-        let act_space = env.action_space().clone();
         let (obs_dim, act_dim) = (self.buffer.obs_dim(), self.buffer.act_dim());
         let mut demos = ReplayBuffer::new(obs_dim, act_dim, usize::MAX)?;
-        let (mut a_env, mut a_scaled) = (vec![0.0f32; act_dim], vec![0.0f32; act_dim]);
         let mut summary = DemoSummary {
             episodes,
             transitions: 0,
@@ -626,18 +665,7 @@ impl OffPolicyTrainer {
                 .reset(Some(demo_episode_seed(self.config.seed, i as u64)))
                 .map_err(Error::environment)?;
             loop {
-                teacher(env, &obs, &mut a_env)?;
-                act_space.scale_into(&a_env, &mut a_scaled);
-                a_scaled.iter_mut().for_each(|x| *x = x.clamp(-1.0, 1.0));
-                act_space.unscale_into(&a_scaled, &mut a_env);
-                let step = env.step(&a_env).map_err(Error::environment)?;
-                demos.push(
-                    &obs,
-                    &a_scaled,
-                    step.reward as f32,
-                    &step.obs,
-                    step.terminated,
-                )?;
+                let step = teacher_step(env, &obs, teacher, &mut demos)?;
                 summary.mean_return += step.reward / episodes as f64;
                 if step.done() {
                     summary.terminated += usize::from(step.terminated);
@@ -723,6 +751,51 @@ impl OffPolicyTrainer {
         total_steps: u64,
         callbacks: &mut [&mut dyn Callback],
     ) -> Result<u64> {
+        if self.config.dagger_every > 0 {
+            return Err(Error::InvalidConfig {
+                field: "dagger_every",
+                reason: "DAgger needs a teacher: train with learn_vec_taught".into(),
+            });
+        }
+        self.run(agent, envs, total_steps, callbacks, None)
+    }
+
+    /// [`OffPolicyTrainer::learn_vec`] with DAgger ([`LoopConfig::dagger_every`]): every
+    /// `dagger_every`-th iteration, before each copy acts, a clone of its environment takes
+    /// `teacher`'s action and that transition is added to the demonstrations (which must have
+    /// been collected). The clone draws on no training stream, so the run stays reproducible
+    /// and resumes exactly (the grown demonstrations are in every checkpoint with a buffer).
+    /// With `dagger_every = 0` it is `learn_vec`.
+    pub fn learn_vec_taught<E: Environment + Clone, A: OffPolicyAgent>(
+        &mut self,
+        agent: &mut A,
+        envs: &mut [E],
+        total_steps: u64,
+        callbacks: &mut [&mut dyn Callback],
+        teacher: &mut Teacher<'_, E>,
+    ) -> Result<u64> {
+        if self.config.dagger_every > 0 && self.demos.is_none() {
+            return Err(Error::InvalidConfig {
+                field: "dagger_every",
+                reason: "DAgger adds to the demonstrations: collect them first".into(),
+            });
+        }
+        let mut label = |env: &E, obs: &[f32], demos: &mut ReplayBuffer| -> Result<()> {
+            teacher_step(&mut env.clone(), obs, teacher, demos).map(|_| ())
+        };
+        self.run(agent, envs, total_steps, callbacks, Some(&mut label))
+    }
+
+    /// The loop of [`OffPolicyTrainer::learn_vec`], labelling states with `label` when
+    /// [`LoopConfig::dagger_every`] says so.
+    fn run<E: Environment, A: OffPolicyAgent>(
+        &mut self,
+        agent: &mut A,
+        envs: &mut [E],
+        total_steps: u64,
+        callbacks: &mut [&mut dyn Callback],
+        mut label: Option<&mut Labeller<'_, E>>,
+    ) -> Result<u64> {
         let n = envs.len();
         if n != self.config.n_envs || self.state.copies.len() != n {
             return Err(Error::InvalidConfig {
@@ -766,8 +839,13 @@ impl OffPolicyTrainer {
         let mut stopped = false;
         while self.state.num_timesteps < total_steps && !stopped {
             let warm_up = self.state.num_timesteps < self.config.learning_starts;
+            let teach = self.config.dagger_every > 0
+                && (self.state.num_timesteps / n as u64).is_multiple_of(self.config.dagger_every);
             ended.clear();
             for (i, env) in envs.iter_mut().enumerate() {
+                if teach && let (Some(label), Some(demos)) = (label.as_mut(), self.demos.as_mut()) {
+                    label(env, &obs[i], demos)?;
+                }
                 let a_scaled: Vec<f32> = if warm_up {
                     (0..act_dim)
                         .map(|_| self.state.rng_action.random_range(-1.0f32..=1.0))

@@ -464,6 +464,7 @@ fn divergence_is_reported_as_such() {
         buffer_size: 100,
         log_interval_updates: 0,
         demo_batch_share: None,
+        dagger_every: 0,
     };
     let mut trainer = veer_rl::OffPolicyTrainer::new(config, 1, 1).unwrap();
     let e = trainer
@@ -599,6 +600,7 @@ fn vectorised_loop_follows_sb3s_schedule() {
         buffer_size: 1000,
         log_interval_updates: 0,
         demo_batch_share: None,
+        dagger_every: 0,
     };
     assert_eq!(config.updates_after(60), 9);
     assert!((config.update_to_data_ratio() - 1.0 / 6.0).abs() < 1e-12);
@@ -633,4 +635,97 @@ fn vectorised_loop_follows_sb3s_schedule() {
         .learn_vec(&mut agent, &mut one, 90, &mut [])
         .unwrap_err();
     assert!(e.to_string().contains("n_envs"), "{e}");
+}
+
+/// The distinct `(obs, action, next_obs)` rows of `buffer`, read by sampling it many times (the
+/// buffers here hold a few dozen rows).
+fn rows(buffer: &veer_rl::ReplayBuffer) -> Vec<[f32; 3]> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let b = buffer.sample(4000, &mut rng).unwrap();
+    let mut v: Vec<[f32; 3]> = (0..b.len)
+        .map(|i| [b.obs[i], b.actions[i], b.next_obs[i]])
+        .collect();
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    v.dedup();
+    v
+}
+
+/// DAgger with 2 copies every 3rd iteration: 30 steps are 15 iterations, of which 0, 3, ..., 12
+/// label both copies' states, so the 7 demonstration rows grow by 10. Each new row starts where
+/// the learner was (a state of the replay buffer), carries the teacher's action (-0.7, where the
+/// learner explores with 0.1) and ends where ToyReach's dynamics take that state under it
+/// (`x - 0.07`); the learner's own transitions are those of the same run without DAgger.
+/// Without a teacher, or without demonstrations, DAgger is a typed error.
+#[test]
+fn dagger_adds_the_teachers_step_from_the_learners_states() {
+    let config = veer_rl::LoopConfig {
+        seed: 3,
+        learning_starts: 0,
+        batch_size: 4,
+        train_freq: 1,
+        gradient_steps: 1,
+        n_envs: 2,
+        buffer_size: 1000,
+        log_interval_updates: 0,
+        demo_batch_share: Some(0.5),
+        dagger_every: 3,
+    };
+    let toy = || vec![veer_rl::ToyReach::new(7, 0.0); 2];
+    let mut teacher = |_: &mut veer_rl::ToyReach, _: &[f32], a: &mut [f32]| {
+        a[0] = -0.7;
+        Ok(())
+    };
+    let run = |dagger_every: u64, teacher: &mut veer_rl::Teacher<'_, veer_rl::ToyReach>| {
+        let config = veer_rl::LoopConfig {
+            dagger_every,
+            ..config.clone()
+        };
+        let mut trainer = veer_rl::OffPolicyTrainer::new(config, 1, 1).unwrap();
+        let mut envs = toy();
+        trainer
+            .collect_demonstrations(&mut envs[0], 1, teacher)
+            .unwrap();
+        let demos_before = rows(trainer.demos.as_ref().unwrap());
+        let mut agent = Counting::exploring(0.1);
+        trainer
+            .learn_vec_taught(&mut agent, &mut envs, 30, &mut [], teacher)
+            .unwrap();
+        (trainer, demos_before)
+    };
+    let (taught, before) = run(3, &mut teacher);
+    let (plain, _) = run(0, &mut teacher);
+    assert_eq!(before.len(), 7);
+    let demos = taught.demos.as_ref().unwrap();
+    assert_eq!(demos.len(), 7 + 10);
+    let learner = rows(&taught.buffer);
+    assert_eq!(learner, rows(&plain.buffer));
+    assert_eq!(learner.len(), 30);
+    let added: Vec<[f32; 3]> = rows(demos)
+        .into_iter()
+        .filter(|r| !before.contains(r))
+        .collect();
+    assert_eq!(added.len(), 10);
+    for [x, a, next] in added {
+        assert_eq!(a, -0.7);
+        assert!(
+            (next - (x - 0.07).clamp(-1.0, 1.0)).abs() < 1e-6,
+            "{x} -> {next}"
+        );
+        assert!(
+            learner.iter().any(|r| r[0] == x),
+            "{x} is not a learner's state"
+        );
+    }
+
+    // DAgger without a teacher, or before any demonstration, is an error.
+    let mut trainer = veer_rl::OffPolicyTrainer::new(config.clone(), 1, 1).unwrap();
+    let mut agent = Counting::exploring(0.1);
+    let e = trainer
+        .learn_vec(&mut agent, &mut toy(), 30, &mut [])
+        .unwrap_err();
+    assert!(e.to_string().contains("teacher"), "{e}");
+    let e = trainer
+        .learn_vec_taught(&mut agent, &mut toy(), 30, &mut [], &mut teacher)
+        .unwrap_err();
+    assert!(e.to_string().contains("demonstrations"), "{e}");
 }

@@ -476,6 +476,7 @@ impl Ddpg {
             buffer_size: config.buffer_size,
             log_interval_updates: config.log_interval_updates,
             demo_batch_share: config.demo.batch_share,
+            dagger_every: config.demo.dagger_every,
         };
         let predict_rng = RefCell::new(ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed));
         let nets = DdpgNets::new(config, obs_space, action_space, device)?;
@@ -509,6 +510,19 @@ impl Ddpg {
     ) -> Result<u64> {
         self.trainer
             .learn_vec(&mut self.nets, envs, total_steps, callbacks)
+    }
+
+    /// [`Ddpg::learn_vec`] with DAgger (`config.demo.dagger_every`, see
+    /// [`veer_rl::OffPolicyTrainer::learn_vec_taught`]): `teacher` labels the learner's states.
+    pub fn learn_vec_taught<E: Environment + Clone>(
+        &mut self,
+        envs: &mut [E],
+        total_steps: u64,
+        callbacks: &mut [&mut dyn Callback],
+        teacher: &mut veer_rl::Teacher<'_, E>,
+    ) -> Result<u64> {
+        self.trainer
+            .learn_vec_taught(&mut self.nets, envs, total_steps, callbacks, teacher)
     }
 
     /// The action for `obs` in the environment's units: the actor's output when

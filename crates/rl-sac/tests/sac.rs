@@ -415,6 +415,7 @@ fn demonstrations_survive_checkpoint_and_resume_bit_identically() {
         batch_share: Some(0.5),
         bc_weight: 0.4,
         q_filter: true,
+        dagger_every: 0,
     };
     let mut env = ToyReach::default();
     let mut full = demo_sac(cfg.clone(), &mut env, 4);
@@ -448,6 +449,7 @@ fn behaviour_cloning_imitates_the_teacher() {
             batch_share: Some(1.0),
             bc_weight,
             q_filter: false,
+            dagger_every: 0,
         };
         let mut env = ToyReach::default();
         let mut sac = demo_sac(cfg, &mut env, 10);
@@ -625,5 +627,67 @@ fn vectorised_resume_is_bit_identical() {
         .learn(&mut ToyReach::default(), 500, &mut [])
         .unwrap_err();
     assert!(e.to_string().contains("n_envs"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// DAgger (the teacher's step from every second iteration's states joins the demonstrations)
+/// resumes exactly: a 2-copy run killed mid-episode and resumed from its checkpoint ends with
+/// the same weights, state and demonstrations as an uninterrupted one.
+#[test]
+fn dagger_resume_is_bit_identical() {
+    let cfg = SacConfig {
+        n_envs: 2,
+        learning_starts: 0,
+        demo: veer_rl::DemoConfig {
+            batch_share: Some(0.25),
+            bc_weight: 0.4,
+            q_filter: false,
+            dagger_every: 2,
+        },
+        ..small(21)
+    };
+    let envs = || vec![ToyReach::default(); 2];
+    let mut teacher = |_: &mut ToyReach, obs: &[f32], a: &mut [f32]| {
+        a[0] = (-10.0 * obs[0]).clamp(-1.0, 1.0);
+        Ok(())
+    };
+    let new = |cfg: SacConfig, teacher: &mut veer_rl::Teacher<'_, ToyReach>| {
+        let mut env = ToyReach::default();
+        let mut sac = Sac::new(
+            cfg,
+            env.observation_space(),
+            env.action_space(),
+            &Device::Cpu,
+        )
+        .unwrap();
+        sac.trainer
+            .collect_demonstrations(&mut env, 2, teacher)
+            .unwrap();
+        sac
+    };
+    let mut full = new(cfg.clone(), &mut teacher);
+    full.learn_vec_taught(&mut envs(), 300, &mut [], &mut teacher)
+        .unwrap();
+    // 2 episodes of 30 demonstrated, then 150 iterations, 75 of them labelled in 2 copies.
+    assert_eq!(full.trainer.demos.as_ref().unwrap().len(), 60 + 150);
+
+    let dir = tmpdir("dagger-resume");
+    let mut first = new(cfg, &mut teacher);
+    first
+        .learn_vec_taught(&mut envs(), 150, &mut [], &mut teacher)
+        .unwrap(); // 75 steps per copy: mid-episode
+    assert!(first.trainer.state.copies.iter().all(|c| c.in_episode));
+    first.save_checkpoint(&dir, true).unwrap();
+    drop(first);
+    let mut resumed = Sac::load(&dir, &Device::Cpu).unwrap();
+    resumed
+        .learn_vec_taught(&mut envs(), 300, &mut [], &mut teacher)
+        .unwrap();
+    assert_eq!(weights(&full), weights(&resumed));
+    assert_eq!(full.trainer.state, resumed.trainer.state);
+    assert_eq!(
+        full.trainer.demos.as_ref().unwrap().len(),
+        resumed.trainer.demos.as_ref().unwrap().len()
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

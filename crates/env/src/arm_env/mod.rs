@@ -112,7 +112,9 @@ pub struct EpisodeSummary {
 ///
 /// Kinematic: each step integrates the joint velocity command over `dt_s` and clamps the
 /// positions to the joint limits; there are no dynamics. Deterministic given the seed passed to
-/// [`ArmEnv::reset`] and the actions.
+/// [`ArmEnv::reset`] and the actions. A clone is a snapshot: it steps on from the same state
+/// without touching the original.
+#[derive(Clone)]
 pub struct ArmEnv {
     config: ArmEnvConfig,
     robot: Robot,

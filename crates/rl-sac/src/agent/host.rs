@@ -160,15 +160,22 @@ impl SacNets {
         let mut ws = std::mem::take(&mut self.work);
         let mut out = Vec::with_capacity(9);
 
-        // The actor's sample on obs, kept for the actor loss.
-        with_host_data(&vars(&[&self.actor]), |d| {
+        // The actor's samples on obs (kept for the actor loss) and on next_obs, at once.
+        let (pi, next) = with_host_data(&vars(&[&self.actor]), |d| {
             let actor = host_layers(&self.actor, d);
-            forward(&actor, &batch.obs, b, &mut ws.actor);
-            forward(&actor, &batch.next_obs, b, &mut ws.actor_next);
+            let (t, t_next) = (&mut ws.actor, &mut ws.actor_next);
+            veer_rl::join(
+                || {
+                    forward(&actor, &batch.obs, b, t);
+                    squash(t.output(), eps_pi, a, lo, hi)
+                },
+                || {
+                    forward(&actor, &batch.next_obs, b, t_next);
+                    squash(t_next.output(), eps_next, a, lo, hi)
+                },
+            )
         })?;
-        let pi = squash(ws.actor.output(), eps_pi, a, lo, hi);
         out.push((names::ENTROPY, -mean(&pi.logp)));
-        let next = squash(ws.actor_next.output(), eps_next, a, lo, hi);
 
         let alpha = self.alpha()?;
         if let Some(opt) = &mut self.alpha_opt {
@@ -545,6 +552,7 @@ mod tests {
                 batch_share: Some(0.375),
                 bc_weight: 0.4,
                 q_filter: true,
+                dagger_every: 0,
             },
             ..SacConfig::default()
         };
@@ -617,6 +625,7 @@ mod tests {
                 batch_share: Some(0.25),
                 bc_weight: 0.4,
                 q_filter: true,
+                dagger_every: 0,
             },
             ..SacConfig::default()
         };
