@@ -28,8 +28,8 @@ const DEFAULT_VARIANT: (&str, &str) = (
     "demo_bc_fixedref_dagger",
     "the paper's literal configuration reaches the target in 0% of episodes; this one \
      (50 RRT-tracker demonstrations cloned, one reference path, and DAgger: the tracker's \
-     step from every state the learner visits joins them) reached 95% within 2,000 \
-     steps and ended at 100% on 7 fresh seeds at 20k-30k steps, never below 95% after",
+     step from every state the learner visits joins them) reached 95% within 1,000-4,000 \
+     steps, never fell below it, and ended at 100% on 10 seeds (0-2 at 100k steps)",
 );
 
 /// mimalloc: a training allocates and frees large tensors thousands of times a second.

@@ -4,8 +4,9 @@
 //! with a hand-written backward ([`dense`]), Polyak updates
 //! ([`soft_update`]), an [`Adam`] whose state can be checkpointed, evaluation ([`evaluate`]),
 //! callbacks, metric sinks, atomic checkpoints, the off-policy training loop
-//! ([`OffPolicyTrainer`]) that SAC and DDPG share, and a trained actor outside the learning
-//! stack ([`policy::ActorPolicy`], with its ONNX export).
+//! ([`OffPolicyTrainer`]) that SAC and DDPG share (with a teacher's demonstrations, cloned, and
+//! DAgger: [`DemoConfig`]), and a trained actor outside the learning stack
+//! ([`policy::ActorPolicy`], with its ONNX export).
 //!
 //! Nothing here knows about robots; `veer-sac` and `veer-ddpg` train any [`Environment`].
 //!
