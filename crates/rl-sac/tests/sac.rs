@@ -17,6 +17,18 @@ fn small(seed: u64) -> SacConfig {
     }
 }
 
+/// A SAC agent on ToyReach's spaces.
+fn toy_sac(cfg: SacConfig) -> Sac {
+    let env = ToyReach::default();
+    Sac::new(
+        cfg,
+        env.observation_space(),
+        env.action_space(),
+        &Device::Cpu,
+    )
+    .unwrap()
+}
+
 fn tmpdir(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("veer-sac-{name}-{}", std::process::id()));
     std::fs::remove_dir_all(&d).ok();
@@ -594,17 +606,7 @@ fn vectorised_resume_is_bit_identical() {
         ..small(12)
     };
     let envs = || -> Vec<ToyReach> { (0..4).map(|_| ToyReach::default()).collect() };
-    let new = |cfg: SacConfig| {
-        let env = ToyReach::default();
-        Sac::new(
-            cfg,
-            env.observation_space(),
-            env.action_space(),
-            &Device::Cpu,
-        )
-        .unwrap()
-    };
-    let mut full = new(cfg.clone());
+    let mut full = toy_sac(cfg.clone());
     assert_eq!(full.learn_vec(&mut envs(), 400, &mut []).unwrap(), 400);
     assert_eq!(
         full.trainer.state.num_updates,
@@ -612,7 +614,7 @@ fn vectorised_resume_is_bit_identical() {
     );
 
     let dir = tmpdir("vec-resume");
-    let mut first = new(cfg);
+    let mut first = toy_sac(cfg);
     first.learn_vec(&mut envs(), 216, &mut []).unwrap(); // 54 steps per copy: mid-episode
     assert!(first.trainer.state.copies.iter().all(|c| c.in_episode));
     first.save_checkpoint(&dir, true).unwrap();
@@ -652,16 +654,9 @@ fn dagger_resume_is_bit_identical() {
         Ok(())
     };
     let new = |cfg: SacConfig, teacher: &mut veer_rl::Teacher<'_, ToyReach>| {
-        let mut env = ToyReach::default();
-        let mut sac = Sac::new(
-            cfg,
-            env.observation_space(),
-            env.action_space(),
-            &Device::Cpu,
-        )
-        .unwrap();
+        let mut sac = toy_sac(cfg);
         sac.trainer
-            .collect_demonstrations(&mut env, 2, teacher)
+            .collect_demonstrations(&mut ToyReach::default(), 2, teacher)
             .unwrap();
         sac
     };
