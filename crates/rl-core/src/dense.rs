@@ -154,40 +154,74 @@ pub fn backward_weights(
     scratch: &mut Vec<f32>,
     grads: &mut Vec<LayerGrads>,
 ) {
-    let threads = crate::num_threads();
     let rows = trace.rows;
     grads.resize_with(layers.len(), LayerGrads::default);
     for (i, l) in layers.iter().enumerate().rev() {
         let input = if i == 0 { x } else { &trace.outs[i - 1] };
         let g = &mut grads[i];
-        g.w.resize(l.out_dim * l.in_dim, 0.0);
-        // dw (out x in) = dyᵀ (out x rows) * x (rows x in); dyᵀ[j][r] = dy[r * out + j].
-        gemm_f32(
-            threads, l.out_dim, l.in_dim, rows, &mut g.w, false, dy, 1, l.out_dim, input, l.in_dim,
-            1,
-        );
-        g.b.clear();
-        g.b.resize(l.out_dim, 0.0);
-        crate::simd::wide(
-            #[inline(always)]
+        let dy_l = &dy[..rows * l.out_dim];
+        if i == 0 {
+            weight_grads(l, input, dy_l, rows, g);
+            break;
+        }
+        // The weight gradient and the input gradient need only `dy`: side by side (each product
+        // on one thread then, so the same bits as one after the other).
+        let dx = at_least(scratch, rows * l.in_dim);
+        crate::join(
+            || weight_grads(l, input, dy_l, rows, g),
             || {
-                for row in dy[..rows * l.out_dim].chunks_exact(l.out_dim) {
-                    for (d, &v) in g.b.iter_mut().zip(row) {
-                        *d += v;
-                    }
-                }
+                // dx (rows x in) = dy (rows x out) * w (out x in), then through the previous ReLU.
+                gemm_f32(
+                    crate::num_threads(),
+                    rows,
+                    l.in_dim,
+                    l.out_dim,
+                    dx,
+                    false,
+                    dy_l,
+                    l.out_dim,
+                    1,
+                    l.w,
+                    l.in_dim,
+                    1,
+                );
+                relu_mask(dx, input);
             },
         );
-        if i > 0 {
-            // dx (rows x in) = dy (rows x out) * w (out x in), then through the previous ReLU.
-            let dx = at_least(scratch, rows * l.in_dim);
-            gemm_f32(
-                threads, rows, l.in_dim, l.out_dim, dx, false, dy, l.out_dim, 1, l.w, l.in_dim, 1,
-            );
-            relu_mask(dx, input);
-            std::mem::swap(dy, scratch);
-        }
+        std::mem::swap(dy, scratch);
     }
+}
+
+/// One layer's weight and bias gradients from its input and `dy` (`rows x out_dim`).
+fn weight_grads(l: &HostLayer<'_>, input: &[f32], dy: &[f32], rows: usize, g: &mut LayerGrads) {
+    g.w.resize(l.out_dim * l.in_dim, 0.0);
+    // dw (out x in) = dyᵀ (out x rows) * x (rows x in); dyᵀ[j][r] = dy[r * out + j].
+    gemm_f32(
+        crate::num_threads(),
+        l.out_dim,
+        l.in_dim,
+        rows,
+        &mut g.w,
+        false,
+        dy,
+        1,
+        l.out_dim,
+        input,
+        l.in_dim,
+        1,
+    );
+    g.b.clear();
+    g.b.resize(l.out_dim, 0.0);
+    crate::simd::wide(
+        #[inline(always)]
+        || {
+            for row in dy.chunks_exact(l.out_dim) {
+                for (d, &v) in g.b.iter_mut().zip(row) {
+                    *d += v;
+                }
+            }
+        },
+    );
 }
 
 /// The gradient with respect to input columns `cols` of the rows `rows` of the pass in `trace`,

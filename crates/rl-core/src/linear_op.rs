@@ -395,7 +395,8 @@ mod tests {
 
     impl Case {
         fn new(m: usize, n: usize, k: usize, lhs_t: bool, rhs_t: bool) -> Self {
-            let val = |i: usize, s: f32| ((i as f32 * s).sin() * 2.0).round() / 4.0 + 0.125;
+            // Not exactly representable products: the order of a sum shows in its last bits.
+            let val = |i: usize, s: f32| (i as f32 * s).sin() * 1.7 + 0.1;
             Self {
                 m,
                 n,
@@ -424,6 +425,22 @@ mod tests {
                         out[i * self.n + j] +=
                             self.lhs[i * lr + p * lc] as f64 * self.rhs[p * rr + j * rc] as f64;
                     }
+                }
+            }
+            out
+        }
+
+        /// `init + sum` with the products summed in f32 from the last to the first.
+        fn reversed_sums(&self, init: f32) -> Vec<f32> {
+            let ((lr, lc), (rr, rc)) = (self.lhs_strides(), self.rhs_strides());
+            let mut out = vec![0.0f32; self.m * self.n];
+            for i in 0..self.m {
+                for j in 0..self.n {
+                    let sum = (0..self.k)
+                        .rev()
+                        .map(|p| self.lhs[i * lr + p * lc] * self.rhs[p * rr + j * rc])
+                        .fold(0.0f32, |a, x| a + x);
+                    out[i * self.n + j] = init + sum;
                 }
             }
             out
@@ -476,11 +493,21 @@ mod tests {
             (512, 256, 256),
             (256, 256, 512),
             (1024, 256, 21),
+            // the input gradient of the rows where one critic gave the minimum
+            (157, 256, 256),
             (301, 97, 700),
         ] {
             for (lhs_t, rhs_t) in [(false, true), (true, false)] {
                 let case = Case::new(m, n, k, lhs_t, rhs_t);
                 let one = case.run(1, true, 0.25);
+                // The test can fail: the same sums in another order differ in some bits.
+                let reversed = case.reversed_sums(0.25);
+                assert!(
+                    one.iter()
+                        .zip(&reversed)
+                        .any(|(a, b)| a.to_bits() != b.to_bits()),
+                    "{m}x{n}x{k}: the data does not show the order of a sum"
+                );
                 for threads in [2, 3] {
                     let many = case.run(threads, true, 0.25);
                     assert!(

@@ -284,10 +284,8 @@ impl SacNets {
             let (dy1, dy2) = (&mut ws.dy1, &mut ws.dy2);
             let (s1, s2) = (&mut ws.scratch1, &mut ws.scratch2);
             let (dx1, dx2) = (&mut ws.dx1, &mut ws.dx2);
-            veer_rl::join(
-                || input_grad_rows(&c1, q1, &rows1, cols.clone(), dy1, s1, dx1),
-                || input_grad_rows(&c2, q2, &rows2, cols.clone(), dy2, s2, dx2),
-            );
+            input_grad_rows(&c1, q1, &rows1, cols.clone(), dy1, s1, dx1);
+            input_grad_rows(&c2, q2, &rows2, cols.clone(), dy2, s2, dx2);
             for (rows, dx) in [(&rows1, &ws.dx1), (&rows2, &ws.dx2)] {
                 for (&r, g) in rows.iter().zip(dx.chunks_exact(a)) {
                     for (d, &g) in d_a[r * a..][..a].iter_mut().zip(g) {
