@@ -183,6 +183,10 @@ pub enum Prediction {
     /// The present only: each sphere's position and velocity now, extrapolated at constant
     /// velocity (what a robot's perception gives).
     ConstantVelocity,
+    /// A family's whole future as the simulator drew it at reset, every turn to come:
+    /// knowledge no robot has. For an upper reference of what planning could reach on a
+    /// family (the `oracle_spacetime` baseline), not for a controller to be compared with.
+    Oracle,
 }
 
 /// How RRT guides the agent (SPEC §4).
@@ -907,11 +911,11 @@ impl ArmEnvConfig {
                     "a family's sphere count varies by episode: use the dynamic observation".into(),
                 ));
             }
-            if g.mode != GuidanceMode::None && g.prediction != Prediction::ConstantVelocity {
+            if g.mode != GuidanceMode::None && g.prediction == Prediction::Known {
                 return Err(invalid(
                     "guidance.prediction",
                     "a family's spheres turn at random times, so planners can know only the \
-                     present: use constant_velocity"
+                     present: use constant_velocity (or oracle, knowingly)"
                         .into(),
                 ));
             }

@@ -230,3 +230,70 @@ fn planning_once_cannot_solve_the_family_and_a_barrier_avoids_what_tracking_meet
         "the barrier collides {barrier_hit} times, the tracker alone {replan_hit}"
     );
 }
+
+/// The least signed distance between the arm on `env`'s reference and the spheres where they
+/// truly are, over the reference's steps.
+fn closest_on_true_future(env: &ArmEnv) -> f64 {
+    let r = env.reference().expect("a plan");
+    let robot = env.robot();
+    let mut poses = vec![veer_kinematics::nalgebra::Isometry3::identity(); robot.num_links()];
+    let mut closest = f64::INFINITY;
+    for k in 0..=r.end_step() {
+        let t = k as f64 * env.config().dt_s;
+        robot.fk(r.q_at(k), &mut poses).unwrap();
+        let spheres: Vec<veer_collision::Sphere> = env
+            .obstacle_positions_at(t)
+            .into_iter()
+            .zip(env.obstacles())
+            .map(|(p, (radius, _))| veer_collision::Sphere::new(p, *radius))
+            .collect();
+        let d = env
+            .collision_model()
+            .min_signed_distance(&poses, &spheres)
+            .unwrap();
+        closest = closest.min(d);
+    }
+    closest
+}
+
+#[test]
+fn the_oracle_plans_on_the_true_future() {
+    // Planned once at reset in space-time: on the spheres' whole drawn motion (the oracle), the
+    // reference keeps clear of them where they truly go; on constant-velocity predictions it
+    // need not, because they turn. (At the arm's full joint speed and a 12 s horizon, so that
+    // a plan at reset exists in most episodes.)
+    let plan_once = |prediction| {
+        let mut c = ArmEnvConfig::dynamic().with_guidance(GuidanceMode::SpaceTime);
+        c.guidance.prediction = prediction;
+        c.guidance.replan_period_s = 0.0;
+        c.guidance.reference_speed_radps = 0.5;
+        c.guidance.spacetime_horizon_s = 12.0;
+        ArmEnv::new(c).unwrap()
+    };
+    let (mut oracle, mut predicted) = (
+        plan_once(Prediction::Oracle),
+        plan_once(Prediction::ConstantVelocity),
+    );
+    let margin = oracle.config().collision_margin_m;
+    let (mut planned, mut hit_by_predicted) = (0, 0);
+    for seed in 0..16u64 {
+        oracle.reset_episode(Some(seed)).unwrap();
+        predicted.reset_episode(Some(seed)).unwrap();
+        if oracle.summary().plan_ok {
+            planned += 1;
+            let d = closest_on_true_future(&oracle);
+            assert!(
+                d >= margin - 1e-6,
+                "seed {seed}: the oracle's plan comes to {d} m"
+            );
+        }
+        if predicted.summary().plan_ok && closest_on_true_future(&predicted) < margin {
+            hit_by_predicted += 1;
+        }
+    }
+    assert!(planned >= 6, "the oracle planned {planned} of 16");
+    assert!(
+        hit_by_predicted >= 1,
+        "no predicted plan met a turning sphere"
+    );
+}

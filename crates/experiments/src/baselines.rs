@@ -7,7 +7,9 @@ use std::path::Path;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
-use veer_env::{ArmEnv, ArmEnvConfig, GuidanceMode, SafetyConfig, SafetyKind, ScriptedPolicy};
+use veer_env::{
+    ArmEnv, ArmEnvConfig, GuidanceMode, Prediction, SafetyConfig, SafetyKind, ScriptedPolicy,
+};
 use veer_rl::checkpoint::{read_json, write_json};
 
 use crate::evaluation::{EpisodeResult, EvalStats};
@@ -43,6 +45,23 @@ pub const BASELINES: [(&str, &str); 6] = [
         "replan behind a control-barrier QP on the joint velocities (Clarabel)",
     ),
 ];
+
+/// Upper references no robot could run, by name, with what each is: evaluated as the baselines
+/// are (`veer baselines --only NAME`), to show how much of a family planning could solve at
+/// all, never among a comparison's rows.
+pub const REFERENCES: [(&str, &str); 1] = [(
+    "oracle_spacetime",
+    "space-time RRT on the spheres' true future (privileged: every turn to come), re-planned every period from the current state, tracked",
+)];
+
+/// What baseline or reference `name` is, if it is one.
+pub fn description(name: &str) -> Option<&'static str> {
+    BASELINES
+        .iter()
+        .chain(&REFERENCES)
+        .find(|(n, _)| *n == name)
+        .map(|(_, d)| *d)
+}
 
 /// One baseline's evaluation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -102,8 +121,18 @@ pub fn baseline_setup(name: &str, scene: &ArmEnvConfig) -> Result<(ArmEnvConfig,
             c.guidance.replan_period_s = period;
             ScriptedPolicy::Reference
         }
+        "oracle_spacetime" => {
+            c.guidance.mode = GuidanceMode::SpaceTime;
+            c.guidance.prediction = Prediction::Oracle;
+            c.guidance.replan_period_s = period;
+            ScriptedPolicy::Reference
+        }
         _ => {
-            let names: Vec<&str> = BASELINES.iter().map(|(n, _)| *n).collect();
+            let names: Vec<&str> = BASELINES
+                .iter()
+                .chain(&REFERENCES)
+                .map(|(n, _)| *n)
+                .collect();
             return Err(Error::Config(format!(
                 "unknown baseline {name:?}: use one of {}",
                 names.join(", ")
@@ -155,10 +184,7 @@ pub fn evaluate_baseline(
         .unwrap_or(0.0);
     Ok(BaselineRow {
         name: name.to_string(),
-        description: BASELINES
-            .iter()
-            .find(|(n, _)| *n == name)
-            .map_or(String::new(), |(_, d)| d.to_string()),
+        description: description(name).unwrap_or_default().to_string(),
         replan_period_s,
         stats: EvalStats::of(&results, 0),
         mean_step_us: step_us.iter().sum::<f64>() / step_us.len().max(1) as f64,
@@ -191,4 +217,32 @@ pub fn read_baselines(dir: &Path) -> Result<Option<Vec<BaselineRow>>> {
         return Ok(None);
     }
     Ok(Some(read_json(&p)?))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use veer_env::Prediction;
+
+    #[test]
+    fn the_oracle_is_a_reference_not_a_baseline() {
+        let scene = ArmEnvConfig::dynamic();
+        let (config, _) = baseline_setup("oracle_spacetime", &scene).unwrap();
+        assert_eq!(config.guidance.prediction, Prediction::Oracle);
+        assert_eq!(config.guidance.mode, GuidanceMode::SpaceTime);
+        assert_eq!(config.guidance.replan_period_s, 0.25);
+        // the comparison's rows are the baselines only
+        assert!(BASELINES.iter().all(|(n, _)| *n != "oracle_spacetime"));
+        let row = evaluate_baseline("oracle_spacetime", &scene, 1, 2_000_000).unwrap();
+        assert_eq!(
+            (row.name.as_str(), row.stats.episodes),
+            ("oracle_spacetime", 1)
+        );
+        assert!(row.description.contains("true future"));
+        let err = baseline_setup("oracle", &scene).unwrap_err().to_string();
+        assert!(
+            err.contains("oracle_spacetime") && err.contains("replan_cbf"),
+            "{err}"
+        );
+    }
 }

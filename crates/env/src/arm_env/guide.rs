@@ -38,7 +38,7 @@ impl ArmEnv {
     /// motion itself, or each going on at its current velocity.
     pub(super) fn knowledge(&self, t_s: f64) -> Vec<(f64, SphereMotion)> {
         match self.config.guidance.prediction {
-            Prediction::Known => self.motions.clone(),
+            Prediction::Known | Prediction::Oracle => self.motions.clone(),
             Prediction::ConstantVelocity => self
                 .motions
                 .iter()

@@ -133,7 +133,8 @@ enum Command {
         /// Seed of the first episode (default 1000000, the runs' evaluation seed).
         #[arg(long, default_value_t = 1_000_000)]
         seed: u64,
-        /// Only these baselines, comma-separated (default all).
+        /// Only these baselines, comma-separated (default all); also `oracle_spacetime`, an
+        /// upper reference that plans on the spheres' true future (no robot knows it).
         #[arg(long, value_delimiter = ',')]
         only: Vec<String>,
         /// The folder for baselines.json (a comparison's folder adds the rows to its report).
