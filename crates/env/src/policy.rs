@@ -20,6 +20,12 @@ pub enum ScriptedPolicy {
     /// Tracks the guidance reference (feed-forward plus feedback); zero in residual mode, where
     /// the environment adds the tracker itself.
     Reference,
+    /// Tracks a space-time plan on the spheres' true future, made afresh from the current
+    /// state at every call ([`ArmEnv::oracle_plan`]): privileged, a teacher for a learner
+    /// that sees only the present, not a controller. In residual mode, the residual that moves
+    /// the environment's tracker towards it (clipped to `[-1, 1]`); where no plan is found, the
+    /// tracker's own command.
+    Oracle,
     /// [`ScriptedPolicy::Reference`] behind a safety layer (a potential field or a control
     /// barrier on the joint velocities; see [`SafetyConfig`]). Not for residual mode.
     SafeReference(SafetyConfig),
@@ -81,6 +87,14 @@ impl ScriptedPolicy {
                 for (a, v) in action.iter_mut().zip(&v) {
                     *a = (v / full).clamp(-1.0, 1.0) as f32;
                 }
+            }
+            ScriptedPolicy::Oracle => {
+                let mut v = vec![0.0; action.len()];
+                match env.oracle_plan() {
+                    Some(r) => env.velocity_towards(&r, &mut v),
+                    None => env.tracking_velocity(&mut v),
+                }
+                env.action_for_velocity(&v, action);
             }
             ScriptedPolicy::Reference => {
                 if c.guidance.mode == GuidanceMode::Residual {

@@ -297,3 +297,57 @@ fn the_oracle_plans_on_the_true_future() {
         "no predicted plan met a turning sphere"
     );
 }
+
+#[test]
+fn the_oracle_teacher_steers_the_residual_towards_its_plan_and_changes_nothing() {
+    let mut c = ArmEnvConfig::dynamic().with_guidance(GuidanceMode::Residual);
+    c.guidance.reference_speed_radps = 0.5;
+    c.guidance.spacetime_horizon_s = 12.0;
+    c.guidance.residual_scale = 0.25;
+    let mut env = ArmEnv::new(c).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let (full, unit) = {
+        let a = &env.config().action;
+        let full = a.scale * a.radps_per_unit;
+        (full, full * env.config().guidance.residual_scale)
+    };
+    let mut planned = 0;
+    for seed in 0..6u64 {
+        env.reset_episode(Some(seed)).unwrap();
+        for _ in 0..3 {
+            env.step_in_place(&[0.0; 7]).unwrap();
+        }
+        let before = (
+            env.q().to_vec(),
+            env.observation().to_vec(),
+            env.step_index(),
+        );
+        let mut a = [0.0f32; 7];
+        ScriptedPolicy::Oracle
+            .act(&mut env, &mut rng, &mut a)
+            .unwrap();
+        let after = (
+            env.q().to_vec(),
+            env.observation().to_vec(),
+            env.step_index(),
+        );
+        assert_eq!(
+            before, after,
+            "seed {seed}: the teacher moved the environment"
+        );
+        let (mut v, mut track) = ([0.0; 7], [0.0; 7]);
+        if let Some(r) = env.oracle_plan() {
+            env.velocity_towards(&r, &mut v);
+            planned += 1;
+            env.tracking_velocity(&mut track);
+            for j in 0..7 {
+                let want = ((v[j] - track[j]) / unit).clamp(-1.0, 1.0) as f32;
+                assert_eq!(a[j], want, "seed {seed}, joint {j}");
+                assert!(v[j].abs() <= full + 1e-12);
+            }
+        } else {
+            assert_eq!(a, [0.0; 7], "seed {seed}: no plan, no residual");
+        }
+    }
+    assert!(planned >= 2, "the oracle planned {planned} of 6");
+}

@@ -4,13 +4,13 @@ use std::path::Path;
 
 use rand_chacha::ChaCha8Rng;
 use veer_ddpg::Ddpg;
-use veer_env::{ArmEnv, ScriptedPolicy};
+use veer_env::ArmEnv;
 use veer_rl::candle::Device;
 use veer_rl::{Callback, Environment, Policy, TrainState};
 use veer_sac::Sac;
 
 use crate::Result;
-use crate::config::{Algo, RunConfig};
+use crate::config::{Algo, RunConfig, Teacher};
 
 /// The first step a slowed demonstration can start lagging at.
 const LAG_FIRST_STEP: usize = 70;
@@ -21,12 +21,59 @@ const LAG_STEPS: usize = 30;
 /// The share of the tracker's command a slowed demonstration applies while it lags.
 const LAG_SCALE: f32 = 1.0 / 3.0;
 
-/// The RRT reference tracker's action at `env`'s state: the teacher of demonstrations and of
-/// DAgger. It draws no random numbers; `rng` is only the policy's signature.
-fn tracker(env: &mut ArmEnv, rng: &mut ChaCha8Rng, action: &mut [f32]) -> veer_rl::Result<()> {
-    ScriptedPolicy::Reference
+/// The teacher's action at `env`'s state, for demonstrations and DAgger. It draws no random
+/// numbers; `rng` is only the policy's signature.
+fn teach(
+    teacher: Teacher,
+    env: &mut ArmEnv,
+    rng: &mut ChaCha8Rng,
+    action: &mut [f32],
+) -> veer_rl::Result<()> {
+    teacher
+        .policy()
         .act(env, rng, action)
         .map_err(veer_rl::Error::environment)
+}
+
+/// The oracle as the teacher of one copy's states: every re-plan period of the scene (0.25 s
+/// when it has none) it plans on the spheres' true future from the state it labels
+/// ([`ArmEnv::oracle_plan`]); between plans, or when a plan fails, it tracks the last one it
+/// found, as the `oracle_spacetime` reference does; with none yet, the environment's tracker.
+#[derive(Default)]
+struct OracleTeacher {
+    plan: Option<veer_env::Reference>,
+    planned_k: usize,
+    last_k: Option<usize>,
+}
+
+impl OracleTeacher {
+    fn act(&mut self, env: &ArmEnv, action: &mut [f32]) {
+        let k = env.step_index();
+        if self.last_k.is_none_or(|last| k <= last) {
+            // a new episode
+            self.plan = None;
+        }
+        self.last_k = Some(k);
+        let c = env.config();
+        let period = if c.guidance.replan_period_s > 0.0 {
+            c.guidance.replan_period_s
+        } else {
+            0.25
+        };
+        let period_steps = ((period / c.dt_s).round() as usize).max(1);
+        if self.plan.is_none() || k >= self.planned_k + period_steps {
+            if let Some(r) = env.oracle_plan() {
+                self.plan = Some(r);
+            }
+            self.planned_k = k;
+        }
+        let mut v = vec![0.0; action.len()];
+        match &self.plan {
+            Some(r) => env.velocity_towards(r, &mut v),
+            None => env.tracking_velocity(&mut v),
+        }
+        env.action_for_velocity(&v, action);
+    }
 }
 
 /// A trainable agent: SAC or DDPG.
@@ -67,43 +114,55 @@ impl Agent {
     }
 
     /// Trains on `envs` (the configuration's `n_envs` copies) until `total_steps` steps since
-    /// the start of training.
+    /// the start of training; `teacher` labels the learner's states when the configuration
+    /// asks for DAgger.
     pub fn learn(
         &mut self,
         envs: &mut [ArmEnv],
         total_steps: u64,
         callbacks: &mut [&mut dyn Callback],
+        teacher: Teacher,
     ) -> Result<u64> {
-        // The tracker labels the learner's states when the configuration asks for DAgger.
         let mut rng = veer_rl::rng_stream(0, 0);
-        let mut teacher =
-            |env: &mut ArmEnv, _obs: &[f32], action: &mut [f32]| tracker(env, &mut rng, action);
+        let mut oracle = OracleTeacher::default();
+        let mut teacher = |env: &mut ArmEnv, _obs: &[f32], action: &mut [f32]| match teacher {
+            Teacher::Oracle => {
+                oracle.act(env, action);
+                Ok(())
+            }
+            Teacher::Tracker => teach(teacher, env, &mut rng, action),
+        };
         Ok(match self {
             Agent::Sac(a) => a.learn_vec_taught(envs, total_steps, callbacks, &mut teacher)?,
             Agent::Ddpg(a) => a.learn_vec_taught(envs, total_steps, callbacks, &mut teacher)?,
         })
     }
 
-    /// Runs `episodes` episodes of the RRT reference tracker on `env`, then `lag_episodes` in
-    /// which its command is slowed (see [`RunConfig::demo_lag_episodes`]), and keeps them as the
-    /// agent's demonstrations (see [`veer_rl::OffPolicyTrainer::collect_demonstrations`]).
+    /// Runs `episodes` episodes of `teacher` on `env`, then `lag_episodes` in which its
+    /// command is slowed (see [`RunConfig::demo_lag_episodes`]), and keeps them as the agent's
+    /// demonstrations (see [`veer_rl::OffPolicyTrainer::collect_demonstrations`]).
     pub fn collect_demonstrations(
         &mut self,
         env: &mut ArmEnv,
         episodes: usize,
         lag_episodes: usize,
+        teacher: Teacher,
     ) -> Result<veer_rl::DemoSummary> {
         let trainer = match self {
             Agent::Sac(a) => &mut a.trainer,
             Agent::Ddpg(a) => &mut a.trainer,
         };
         let mut rng = veer_rl::rng_stream(0, 0);
+        let mut oracle = OracleTeacher::default();
         let mut episode: Option<usize> = None;
         let mut teacher = |env: &mut ArmEnv, _obs: &[f32], action: &mut [f32]| {
             if env.step_index() == 0 {
                 episode = Some(episode.map_or(0, |e| e + 1));
             }
-            tracker(env, &mut rng, action)?;
+            match teacher {
+                Teacher::Oracle => oracle.act(env, action),
+                Teacher::Tracker => teach(teacher, env, &mut rng, action)?,
+            }
             if let Some(k) = episode.and_then(|e| e.checked_sub(episodes)) {
                 let from = LAG_FIRST_STEP + (13 * k) % LAG_SPREAD_STEPS;
                 if (from..from + LAG_STEPS).contains(&env.step_index()) {
@@ -179,7 +238,7 @@ mod tests {
         let mut env = ArmEnv::new(config.env.clone()).unwrap();
         let mut agent = Agent::new(&config, &env).unwrap();
         let summary = agent
-            .collect_demonstrations(&mut env, episodes, lag)
+            .collect_demonstrations(&mut env, episodes, lag, Teacher::Tracker)
             .unwrap();
         let Agent::Sac(sac) = &agent else {
             unreachable!()

@@ -65,6 +65,34 @@ pub fn scenario_name(algo: Algo, guidance: GuidanceMode) -> String {
     }
 }
 
+/// Who teaches: the demonstrations' and DAgger's actions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Teacher {
+    /// The RRT reference tracker of the run's own guidance (`ScriptedPolicy::Reference`), which
+    /// knows what the learner's planners know. Default.
+    #[default]
+    Tracker,
+    /// A tracker of space-time plans on the spheres' true future, planned afresh from every
+    /// state it labels (`ScriptedPolicy::Oracle`): privileged knowledge for a learner that sees
+    /// only the present; each label costs a plan (about 20 ms on the dynamic family).
+    Oracle,
+}
+
+impl Teacher {
+    fn is_tracker(&self) -> bool {
+        *self == Teacher::Tracker
+    }
+
+    /// The scripted policy that gives its actions.
+    pub fn policy(self) -> veer_env::ScriptedPolicy {
+        match self {
+            Teacher::Tracker => veer_env::ScriptedPolicy::Reference,
+            Teacher::Oracle => veer_env::ScriptedPolicy::Oracle,
+        }
+    }
+}
+
 /// Everything one training run needs. Defaults are the paper experiment (SPEC §5–6): SAC with
 /// RRT guidance, the paper's hyperparameters, 100,000 steps.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -111,6 +139,10 @@ pub struct RunConfig {
     /// goal once the reference has ended, are in the demonstrations (DART's disturbed
     /// demonstrations). Default 0.
     pub demo_lag_episodes: usize,
+    /// Who gives the demonstrations' and DAgger's actions. Default the tracker (written only
+    /// when it is not).
+    #[serde(skip_serializing_if = "Teacher::is_tracker")]
+    pub teacher: Teacher,
     /// The scene's name: `paper`, `dynamic` or a scenario file's stem; a scene other than the
     /// paper's prefixes the scenario's name (`dynamic_sac_rrt_demo_bc`). Default `paper`.
     pub scene: String,
@@ -120,7 +152,7 @@ pub struct RunConfig {
 /// velocities, no tracker; the RRT path reaches the agent through its observation, its reward
 /// and, in the `demo` ones, demonstrations), with what each changes. `docs/results.md` has
 /// their screening.
-pub const VARIANTS: [(&str, &str); 17] = [
+pub const VARIANTS: [(&str, &str); 18] = [
     (
         "fixedref",
         "the planner seeded the same at every reset: one reference path, a function of time",
@@ -186,6 +218,10 @@ pub const VARIANTS: [(&str, &str); 17] = [
         "demo_bc_cbf_quarter",
         "demo_bc_cbf with the residual at a quarter of full speed (residual mode)",
     ),
+    (
+        "demo_bc_cbf_quarter_oracle",
+        "demo_bc_cbf_quarter taught by the oracle (plans on the spheres' true future) with DAgger on every step",
+    ),
 ];
 
 /// The success bonus of `demo_bc_fixedref_bonus`: three times the `324 / (1 - 0.99) = 32,400`
@@ -218,11 +254,16 @@ pub fn apply_variant(config: &mut RunConfig, name: &str) -> Result<()> {
         "demo" => demos(config, false, false),
         "demo_bc" => demos(config, true, false),
         "cbf" => config.env.safety.kind = veer_env::SafetyKind::Cbf,
-        "demo_bc_cbf" | "demo_bc_cbf_quarter" => {
+        "demo_bc_cbf" | "demo_bc_cbf_quarter" | "demo_bc_cbf_quarter_oracle" => {
             demos(config, true, false);
             config.env.safety.kind = veer_env::SafetyKind::Cbf;
-            if name == "demo_bc_cbf_quarter" {
+            if name != "demo_bc_cbf" {
                 config.env.guidance.residual_scale = 0.25;
+            }
+            if name == "demo_bc_cbf_quarter_oracle" {
+                config.teacher = Teacher::Oracle;
+                config.sac.demo.dagger_every = 1;
+                config.ddpg.demo.dagger_every = 1;
             }
         }
         "demo_bc_fixedref"
@@ -282,6 +323,7 @@ impl Default for RunConfig {
             variant: None,
             demo_episodes: 0,
             demo_lag_episodes: 0,
+            teacher: Teacher::Tracker,
             scene: "paper".into(),
         }
     }
@@ -391,6 +433,11 @@ impl RunConfig {
         if self.demo_episodes > 0 && self.guidance() == GuidanceMode::None {
             return Err(Error::Config(
                 "demo_episodes needs guidance: the teacher tracks the RRT reference".into(),
+            ));
+        }
+        if self.teacher == Teacher::Oracle && self.n_envs() > 1 {
+            return Err(Error::Config(
+                "teacher = \"oracle\" keeps one plan, for one copy: use n_envs = 1".into(),
             ));
         }
         if self.scene.is_empty()
@@ -564,5 +611,26 @@ mod tests {
         let r = c.resolved().unwrap();
         assert_eq!((r.n_envs(), r.sac.gradient_steps), (8, 2));
         assert!(r.threads >= 1, "threads resolve to a number");
+    }
+
+    /// The oracle teaches only where it is asked for, is written to `config.toml` only then,
+    /// and keeps one plan, for one copy.
+    #[test]
+    fn the_oracle_teacher_is_explicit() {
+        let mut c = RunConfig::default();
+        assert!(!c.to_toml().unwrap().contains("teacher"));
+        c.env = ArmEnvConfig::dynamic();
+        c.scene = "dynamic".into();
+        c.env.guidance.mode = GuidanceMode::Residual;
+        apply_variant(&mut c, "demo_bc_cbf_quarter_oracle").unwrap();
+        assert_eq!(c.teacher, Teacher::Oracle);
+        assert_eq!((c.sac.demo.dagger_every, c.ddpg.demo.dagger_every), (1, 1));
+        let text = c.to_toml().unwrap();
+        assert!(text.contains("teacher = \"oracle\""), "{text}");
+        let back: RunConfig = toml::from_str(&text).unwrap();
+        assert_eq!(back.teacher, Teacher::Oracle);
+        c.set_loop(Some(2), None, None);
+        let e = c.resolved().unwrap_err();
+        assert!(e.to_string().contains("one copy"), "{e}");
     }
 }

@@ -36,7 +36,7 @@ pub mod train;
 pub use agent::Agent;
 pub use compare::{CompareOptions, PAPER_SCENARIOS, Scenario, compare};
 pub use config::{
-    Algo, RunConfig, VARIANTS, apply_variant, guidance_name, parse_guidance, scenario_name,
+    Algo, RunConfig, Teacher, VARIANTS, apply_variant, guidance_name, parse_guidance, scenario_name,
 };
 pub use error::{Error, Result};
 pub use evaluation::{EpisodeTrace, EvalStats, Evaluation};

@@ -280,6 +280,7 @@ pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
                     &mut envs[0],
                     config.demo_episodes,
                     config.demo_lag_episodes,
+                    config.teacher,
                 )?;
                 write_json(&dir.join(DEMOS_JSON), &demos)?;
             }
@@ -306,7 +307,12 @@ pub fn train(config: RunConfig, opts: &TrainOptions) -> Result<RunSummary> {
         bar.clone(),
         start,
     )?;
-    agent.learn(&mut envs, config.total_steps, &mut [&mut logger])?;
+    agent.learn(
+        &mut envs,
+        config.total_steps,
+        &mut [&mut logger],
+        config.teacher,
+    )?;
     let wall_s = logger.wall_s();
     bar.set_message("final evaluation");
     agent.save(&dir.join(MODEL))?;

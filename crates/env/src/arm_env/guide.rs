@@ -191,10 +191,65 @@ impl ArmEnv {
     /// Like [`ArmEnv::tracking_velocity`], towards the reference's steps `now` and `next`
     /// instead of the current and next ones (`now == next` holds the reference's pose at `now`).
     pub fn tracking_velocity_between(&self, now: usize, next: usize, out: &mut [f64]) {
-        let Some(r) = &self.reference else {
-            out.fill(0.0);
-            return;
-        };
+        match &self.reference {
+            Some(r) => self.velocity_on(r, now, next, out),
+            None => out.fill(0.0),
+        }
+    }
+
+    /// A space-time plan made now, from the current state, on the spheres' true future (every
+    /// turn to come, whatever `guidance.prediction` says), as a reference: privileged knowledge
+    /// no robot has, for a teacher of a learner that sees only the present. `None` when there
+    /// is no goal configuration or no plan. It changes nothing in the environment.
+    pub fn oracle_plan(&self) -> Option<Reference> {
+        let goal = self.goal_q.as_ref()?;
+        let mut rng = self.rng_plan.clone();
+        let traj = self
+            .planning()
+            .plan_spacetime(&self.q, self.time_s(), goal, &self.motions, &mut rng)
+            .ok()?;
+        Reference::sample(
+            &traj,
+            &self.space,
+            &self.robot,
+            self.ee_link,
+            self.config.dt_s,
+            self.config.max_steps,
+        )
+        .ok()
+    }
+
+    /// The tracker's joint velocity, rad/s, towards the current and next steps of `r` (a
+    /// reference other than the environment's own, such as an [`ArmEnv::oracle_plan`]).
+    pub fn velocity_towards(&self, r: &Reference, out: &mut [f64]) {
+        self.velocity_on(r, self.k, self.k + 1, out);
+    }
+
+    /// The action (in `[-1, 1]`) asking for joint velocity `v`, rad/s: `v` over full speed or,
+    /// in residual mode, the residual that moves the tracker's command to `v`; each clipped.
+    pub fn action_for_velocity(&self, v: &[f64], action: &mut [f32]) {
+        let c = &self.config;
+        let full = c.action.scale * c.action.radps_per_unit;
+        if c.guidance.mode == GuidanceMode::Residual && self.reference.is_some() {
+            let mut track = vec![0.0; v.len()];
+            self.tracking_velocity(&mut track);
+            let unit = full * c.guidance.residual_scale;
+            for ((a, v), t) in action.iter_mut().zip(v).zip(&track) {
+                *a = if unit > 0.0 {
+                    ((v - t) / unit).clamp(-1.0, 1.0) as f32
+                } else {
+                    0.0
+                };
+            }
+        } else {
+            for (a, v) in action.iter_mut().zip(v) {
+                *a = (v / full).clamp(-1.0, 1.0) as f32;
+            }
+        }
+    }
+
+    /// The tracker's joint velocity towards steps `now` and `next` of `r`.
+    fn velocity_on(&self, r: &Reference, now: usize, next: usize, out: &mut [f64]) {
         let dt = self.config.dt_s;
         let vmax = self.config.action.scale * self.config.action.radps_per_unit;
         let gain = self.config.guidance.tracking_gain_per_s;
