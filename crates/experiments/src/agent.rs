@@ -4,7 +4,7 @@ use std::path::Path;
 
 use rand_chacha::ChaCha8Rng;
 use veer_ddpg::Ddpg;
-use veer_env::ArmEnv;
+use veer_env::{ArmEnv, ScriptedPolicy};
 use veer_rl::candle::Device;
 use veer_rl::{Callback, Environment, Policy, TrainState};
 use veer_sac::Sac;
@@ -21,16 +21,10 @@ const LAG_STEPS: usize = 30;
 /// The share of the tracker's command a slowed demonstration applies while it lags.
 const LAG_SCALE: f32 = 1.0 / 3.0;
 
-/// The teacher's action at `env`'s state, for demonstrations and DAgger. It draws no random
-/// numbers; `rng` is only the policy's signature.
-fn teach(
-    teacher: Teacher,
-    env: &mut ArmEnv,
-    rng: &mut ChaCha8Rng,
-    action: &mut [f32],
-) -> veer_rl::Result<()> {
-    teacher
-        .policy()
+/// The RRT reference tracker's action at `env`'s state: the default teacher of demonstrations
+/// and of DAgger. It draws no random numbers; `rng` is only the policy's signature.
+fn tracker(env: &mut ArmEnv, rng: &mut ChaCha8Rng, action: &mut [f32]) -> veer_rl::Result<()> {
+    ScriptedPolicy::Reference
         .act(env, rng, action)
         .map_err(veer_rl::Error::environment)
 }
@@ -130,7 +124,7 @@ impl Agent {
                 oracle.act(env, action);
                 Ok(())
             }
-            Teacher::Tracker => teach(teacher, env, &mut rng, action),
+            Teacher::Tracker => tracker(env, &mut rng, action),
         };
         Ok(match self {
             Agent::Sac(a) => a.learn_vec_taught(envs, total_steps, callbacks, &mut teacher)?,
@@ -161,7 +155,7 @@ impl Agent {
             }
             match teacher {
                 Teacher::Oracle => oracle.act(env, action),
-                Teacher::Tracker => teach(teacher, env, &mut rng, action)?,
+                Teacher::Tracker => tracker(env, &mut rng, action)?,
             }
             if let Some(k) = episode.and_then(|e| e.checked_sub(episodes)) {
                 let from = LAG_FIRST_STEP + (13 * k) % LAG_SPREAD_STEPS;

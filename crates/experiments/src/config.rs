@@ -73,23 +73,16 @@ pub enum Teacher {
     /// knows what the learner's planners know. Default.
     #[default]
     Tracker,
-    /// A tracker of space-time plans on the spheres' true future, planned afresh from every
-    /// state it labels (`ScriptedPolicy::Oracle`): privileged knowledge for a learner that sees
-    /// only the present; each label costs a plan (about 20 ms on the dynamic family).
+    /// A tracker of space-time plans on the spheres' true future (`ArmEnv::oracle_plan`),
+    /// re-planned every 0.25 s along the states it labels: privileged knowledge for a learner
+    /// that sees only the present; a plan costs about 0.1 s on the dynamic family, a failed
+    /// one up to about 0.6 s.
     Oracle,
 }
 
 impl Teacher {
     fn is_tracker(&self) -> bool {
         *self == Teacher::Tracker
-    }
-
-    /// The scripted policy that gives its actions.
-    pub fn policy(self) -> veer_env::ScriptedPolicy {
-        match self {
-            Teacher::Tracker => veer_env::ScriptedPolicy::Reference,
-            Teacher::Oracle => veer_env::ScriptedPolicy::Oracle,
-        }
     }
 }
 
