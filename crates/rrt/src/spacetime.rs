@@ -5,16 +5,20 @@
 //! checker receives the time of every state it checks ([`TimedValidityChecker`]). The goal is a
 //! state, reached at any time within the horizon (and, optionally, held valid for a while after).
 
+mod nearest;
+
 use std::time::Instant;
 
 use rand::Rng;
 
 use crate::error::{Budget, Error, Result, StateIssue, check_dim, positive, unit_interval};
 use crate::path::Path;
+use crate::planner::NearestNeighborKind;
 use crate::space::ConfigurationSpace;
 use crate::stats::PlannerStats;
 use crate::trajectory::Trajectory;
 use crate::validity::{bisection_all, segments};
+use nearest::{Query, TimedNearest};
 
 /// Says whether a state is valid at a given time (for a robot: collision-free against the obstacles
 /// where they are at that time).
@@ -61,6 +65,11 @@ pub struct SpaceTimeConfig {
     pub max_iterations: u64,
     /// Most wall time before [`Error::Timeout`], in seconds; may be infinite. Default 10.
     pub max_time_s: f64,
+    /// How the nearest vertex is found: [`NearestNeighborKind::Linear`] scans every vertex;
+    /// `KdTree` and `Auto` (the default) search a kd-tree of the vertices' states that bounds
+    /// each cell's cost by its box, its times and the speed limits, scanning only the vertices
+    /// added since it was built. The vertex found, and so the plan, is the same.
+    pub nearest: NearestNeighborKind,
 }
 
 impl Default for SpaceTimeConfig {
@@ -78,6 +87,7 @@ impl Default for SpaceTimeConfig {
             shortcut_attempts: 100,
             max_iterations: 100_000,
             max_time_s: 10.0,
+            nearest: NearestNeighborKind::Auto,
         }
     }
 }
@@ -159,6 +169,7 @@ pub struct SpaceTimeRrt {
     sample: Vec<f64>,
     scratch: Vec<f64>,
     diff: Vec<f64>,
+    nearest: TimedNearest,
 }
 
 struct Counters {
@@ -180,6 +191,7 @@ impl SpaceTimeRrt {
             sample: Vec::new(),
             scratch: Vec::new(),
             diff: Vec::new(),
+            nearest: TimedNearest::default(),
         })
     }
 
@@ -296,6 +308,8 @@ impl SpaceTimeRrt {
         self.states.clear();
         self.times.clear();
         self.parents.clear();
+        self.nearest
+            .reset(cfg.nearest == NearestNeighborKind::Linear);
         self.states.extend_from_slice(start);
         self.times.push(start_time_s);
         self.parents.push(u32::MAX);
@@ -345,32 +359,15 @@ impl SpaceTimeRrt {
             }
             let t_s = t_lo + (t_end - t_lo) * rng.random::<f64>();
             // nearest vertex that can reach the sample in time
-            let mut best = None;
-            let mut best_cost = f64::INFINITY;
-            for v in 0..self.parents.len() {
-                let tv = self.times[v];
-                if tv >= t_s {
-                    continue;
-                }
-                let qv = &self.states[v * d..(v + 1) * d];
-                let dq = space.distance(qv, &sample);
-                let cost = dq + cfg.time_weight * (t_s - tv);
-                if cost >= best_cost {
-                    continue;
-                }
-                // feasibility: every axis within its speed limit
-                let feasible = {
-                    space.difference(qv, &sample, &mut self.diff);
-                    self.diff
-                        .iter()
-                        .zip(&cfg.max_velocity)
-                        .all(|(dk, vk)| dk.abs() <= vk * (t_s - tv))
-                };
-                if feasible {
-                    best_cost = cost;
-                    best = Some((v, dq));
-                }
-            }
+            let query = Query {
+                q: &sample,
+                t_s,
+                time_weight: cfg.time_weight,
+                max_velocity: &cfg.max_velocity,
+            };
+            let best =
+                self.nearest
+                    .nearest(space, &self.states, &self.times, &query, &mut self.diff);
             let Some((v, dq)) = best else {
                 self.sample = sample;
                 continue;

@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{ArmValidity, IiwaChecker, MARGIN_M, Sphere, load_problems};
+use common::{ArmValidity, IiwaChecker, MARGIN_M, Sphere, centre, load_problems, spheres_at};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use veer_kinematics::Robot;
@@ -14,36 +14,9 @@ use veer_rrt::{
     ConfigurationSpace, JointSpace, SpaceTimeConfig, SpaceTimeRrt, StateValidityChecker,
 };
 
-const SPEED_MPS: f64 = 0.25;
-const HALF_SWEEP_M: f64 = 0.35;
 const MAX_JOINT_SPEED_RADPS: f64 = 1.0;
 /// Extra clearance the planner keeps beyond the margin, m (covers what moves between checked states).
 const BUFFER_M: f64 = 0.025;
-
-/// Centre of sphere `i` at time `t`: a triangle wave along y through its static position, the two
-/// spheres in opposite directions.
-fn centre(base: &[f64; 3], i: usize, t: f64, phase: f64) -> [f64; 3] {
-    let period = 4.0 * HALF_SWEEP_M / SPEED_MPS;
-    let s = (t / period + phase + 0.5 * i as f64).rem_euclid(1.0);
-    let u = if s < 0.5 { 2.0 * s } else { 2.0 - 2.0 * s }; // 0..1..0
-    let sign = if i == 0 { 1.0 } else { -1.0 };
-    [
-        base[0],
-        base[1] + sign * HALF_SWEEP_M * (2.0 * u - 1.0),
-        base[2],
-    ]
-}
-
-fn spheres_at(statics: &[Sphere], t: f64, phase: f64) -> Vec<Sphere> {
-    statics
-        .iter()
-        .enumerate()
-        .map(|(i, s)| Sphere {
-            center_m: centre(&s.center_m, i, t, phase),
-            radius_m: s.radius_m,
-        })
-        .collect()
-}
 
 /// Whether the trajectory `q(t)` collides with the moving spheres when replayed every 1 ms.
 fn replay_collides(

@@ -219,6 +219,7 @@ impl Planning<'_> {
             shortcut_attempts: self.config.shortcut_attempts,
             max_iterations: self.config.planner.max_iterations,
             max_time_s: self.config.planner.max_time_s,
+            nearest: self.config.planner.nearest,
             ..SpaceTimeConfig::default()
         };
         let mut planner = SpaceTimeRrt::new(config)?;

@@ -422,3 +422,34 @@ impl<S: veer_rrt::ConfigurationSpace + ?Sized> veer_rrt::MotionValidator<S> for 
         veer_rrt::LastValid { valid, fraction }
     }
 }
+
+/// Speed of the sweeping spheres of the space-time tests and bench, m/s.
+pub const SWEEP_SPEED_MPS: f64 = 0.25;
+/// Half the length of their sweep, m.
+pub const HALF_SWEEP_M: f64 = 0.35;
+
+/// Centre of sphere `i` at time `t`: a triangle wave along y through its static position, the two
+/// spheres in opposite directions.
+pub fn centre(base: &[f64; 3], i: usize, t: f64, phase: f64) -> [f64; 3] {
+    let period = 4.0 * HALF_SWEEP_M / SWEEP_SPEED_MPS;
+    let s = (t / period + phase + 0.5 * i as f64).rem_euclid(1.0);
+    let u = if s < 0.5 { 2.0 * s } else { 2.0 - 2.0 * s }; // 0..1..0
+    let sign = if i == 0 { 1.0 } else { -1.0 };
+    [
+        base[0],
+        base[1] + sign * HALF_SWEEP_M * (2.0 * u - 1.0),
+        base[2],
+    ]
+}
+
+/// The spheres of `statics` at time `t`, each swept by [`centre`].
+pub fn spheres_at(statics: &[Sphere], t: f64, phase: f64) -> Vec<Sphere> {
+    statics
+        .iter()
+        .enumerate()
+        .map(|(i, s)| Sphere {
+            center_m: centre(&s.center_m, i, t, phase),
+            radius_m: s.radius_m,
+        })
+        .collect()
+}
