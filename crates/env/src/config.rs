@@ -171,6 +171,17 @@ pub enum ObservationMode {
     /// `observation_slots` spheres, nearest to the arm first, each as a mask (1 for a sphere, 0
     /// for an empty slot), its centre (3, m) and its velocity (3, m/s).
     Dynamic,
+    /// The `dynamic` observation, then the tracker's command (7, rad/s: the guidance's tracking
+    /// velocity towards the reference's next step, zeros without a reference), which a residual
+    /// adds to.
+    DynamicCommand,
+}
+
+impl ObservationMode {
+    /// Whether it is a `dynamic` layout (sphere slots, no time).
+    pub fn is_dynamic(self) -> bool {
+        matches!(self, Self::Dynamic | Self::DynamicCommand)
+    }
 }
 
 /// What the planners know of the spheres' motion.
@@ -905,7 +916,7 @@ impl ArmEnvConfig {
         }
         if let Some(f) = &self.family {
             f.validate(SCENE_M)?;
-            if self.observation != ObservationMode::Dynamic {
+            if !self.observation.is_dynamic() {
                 return Err(invalid(
                     "observation",
                     "a family's sphere count varies by episode: use the dynamic observation".into(),

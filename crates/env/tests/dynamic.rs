@@ -128,6 +128,50 @@ fn the_observation_holds_the_target_the_reference_and_the_nearest_spheres_first(
     }
 }
 
+/// The `dynamic_command` observation is the `dynamic` one followed by the tracker's command:
+/// with a zero residual and no action noise, the joints move by that command over the step.
+#[test]
+fn the_command_observation_adds_what_a_zero_residual_executes() {
+    let config = |observation| {
+        let mut c = ArmEnvConfig::dynamic().with_guidance(GuidanceMode::Residual);
+        c.observation = observation;
+        c.action.noise_std = 0.0;
+        c
+    };
+    let mut plain = ArmEnv::new(config(ObservationMode::Dynamic)).unwrap();
+    let mut with = ArmEnv::new(config(ObservationMode::DynamicCommand)).unwrap();
+    let n = veer_env::Environment::observation_space(&plain).dim();
+    assert_eq!(veer_env::Environment::observation_space(&with).dim(), n + 7);
+    let fields: usize = with.observation_fields().iter().map(|f| f.len).sum();
+    assert_eq!(fields, n + 7);
+    let dt = with.config().dt_s;
+    let mut moved = 0;
+    for seed in 0..5u64 {
+        plain.reset_episode(Some(seed)).unwrap();
+        with.reset_episode(Some(seed)).unwrap();
+        for _ in 0..40 {
+            let o = with.observation().to_vec();
+            assert_eq!(&o[..n], plain.observation(), "seed {seed}");
+            let q0 = with.q().to_vec();
+            with.step_in_place(&[0.0; 7]).unwrap();
+            plain.step_in_place(&[0.0; 7]).unwrap();
+            for (j, (q1, q0)) in with.q().iter().zip(&q0).enumerate() {
+                let v = (q1 - q0) / dt;
+                assert!(
+                    (v - o[n + j] as f64).abs() < 1e-5,
+                    "seed {seed}, joint {j}: {v} vs {}",
+                    o[n + j]
+                );
+                moved += usize::from(o[n + j].abs() > 1e-3);
+            }
+            if with.outcome() != veer_env::Outcome::Running {
+                break;
+            }
+        }
+    }
+    assert!(moved > 100, "the tracker commanded motion: {moved}");
+}
+
 #[test]
 fn planners_may_know_only_the_present() {
     let bad = |edit: fn(&mut ArmEnvConfig), field: &str| {

@@ -435,9 +435,7 @@ pub fn scene_for_run(trained: &ArmEnvConfig, other: &ArmEnvConfig) -> Result<Arm
     if other.robot != trained.robot {
         return Err(differ("another robot".into()));
     }
-    if trained.observation != veer_env::ObservationMode::Dynamic
-        && other.obstacles.len() != trained.obstacles.len()
-    {
+    if !trained.observation.is_dynamic() && other.obstacles.len() != trained.obstacles.len() {
         return Err(differ(format!(
             "{} obstacles where the policy observes {}",
             other.obstacles.len(),

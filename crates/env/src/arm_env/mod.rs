@@ -156,6 +156,8 @@ pub struct ArmEnv {
     dists: Vec<f64>,
     /// Sphere indices, nearest to the arm first (the `dynamic` observation).
     order: Vec<usize>,
+    /// The tracker's command (the `dynamic_command` observation), rad/s.
+    command: Vec<f64>,
     obs: Vec<f32>,
 }
 
@@ -254,7 +256,7 @@ impl ArmEnv {
         let mut obs_hi: Vec<f32> = hi.iter().map(|v| *v as f32).collect();
         obs_lo.push(0.0);
         obs_hi.push(1.0);
-        if config.observation == ObservationMode::Dynamic {
+        if config.observation.is_dynamic() {
             // no time in this observation; mask slots are in [0, 1]
             obs_lo.pop();
             obs_hi.pop();
@@ -265,6 +267,11 @@ impl ArmEnv {
                 obs_hi.push(1.0);
                 obs_lo.extend(std::iter::repeat_n(-10.0, 6));
                 obs_hi.extend(std::iter::repeat_n(10.0, 6));
+            }
+            if config.observation == ObservationMode::DynamicCommand {
+                let v = (config.action.scale * config.action.radps_per_unit) as f32;
+                obs_lo.extend(std::iter::repeat_n(-v, lo.len()));
+                obs_hi.extend(std::iter::repeat_n(v, lo.len()));
             }
         } else {
             let extra = match config.observation {
@@ -318,6 +325,7 @@ impl ArmEnv {
             spheres: vec![Sphere::new(Point3::origin(), 0.0); n_obs],
             dists: vec![0.0; n_obs],
             order: Vec::new(),
+            command: Vec::new(),
             obs: Vec::with_capacity(obs_space_dim(dof, &config)),
             obs_space,
             act_space,
@@ -541,8 +549,15 @@ impl ArmEnv {
     fn write_obs(&mut self) {
         self.obs.clear();
         self.obs.extend(self.q.iter().map(|v| *v as f32));
-        if self.config.observation == ObservationMode::Dynamic {
+        if self.config.observation.is_dynamic() {
             self.write_dynamic_obs();
+            if self.config.observation == ObservationMode::DynamicCommand {
+                let mut v = std::mem::take(&mut self.command);
+                v.resize(self.q.len(), 0.0);
+                self.tracking_velocity(&mut v);
+                self.obs.extend(v.iter().map(|x| *x as f32));
+                self.command = v;
+            }
             return;
         }
         self.obs
@@ -759,13 +774,16 @@ fn observation_fields(dof: usize, config: &ArmEnvConfig) -> Vec<ObservationField
         len,
     };
     let mut out = vec![f("q".into(), "rad", dof)];
-    if config.observation == ObservationMode::Dynamic {
+    if config.observation.is_dynamic() {
         out.push(f("target".into(), "m", 3));
         out.push(f("reference_next".into(), "m", 3));
         for slot in 1..=config.sphere_slots() {
             out.push(f(format!("sphere_{slot}.mask"), "1", 1));
             out.push(f(format!("sphere_{slot}.centre"), "m", 3));
             out.push(f(format!("sphere_{slot}.velocity"), "m/s", 3));
+        }
+        if config.observation == ObservationMode::DynamicCommand {
+            out.push(f("tracker_command".into(), "rad/s", dof));
         }
         return out;
     }
