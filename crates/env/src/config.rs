@@ -326,6 +326,10 @@ pub struct GuidanceConfig {
     /// against what the planners know then, s, in `[0, 3600]`; 0 plans once, at reset. A failed
     /// re-plan keeps the reference. Default 0.
     pub replan_period_s: f64,
+    /// With `replan_period_s`: a due re-plan keeps the current reference while it stays clear of
+    /// the spheres as the planners know them (the collision margin over `replan_lookahead_s`)
+    /// and its goal stays free, instead of drawing a new random path each period. Default false.
+    pub replan_keep_valid: bool,
 }
 
 impl GuidanceConfig {
@@ -374,6 +378,7 @@ impl Default for GuidanceConfig {
             replan_lookahead_s: 0.5,
             prediction: Prediction::Known,
             replan_period_s: 0.0,
+            replan_keep_valid: false,
             replan_max: 4,
             residual_reference: ReferenceKind::Rrt,
             residual_scale: 0.5,

@@ -228,6 +228,56 @@ fn the_reference_is_re_planned_from_the_present_every_period() {
     assert!(last.is_some());
 }
 
+/// With `replan_keep_valid`, a due re-plan either keeps the reference it had (while it stays
+/// clear) or starts a fresh one where the arm is now; both happen, and only fresh plans count.
+#[test]
+fn a_valid_reference_is_kept_and_a_blocked_one_re_planned() {
+    let mut c = ArmEnvConfig::dynamic().with_guidance(GuidanceMode::Rrt);
+    c.guidance.replan_period_s = 0.25;
+    c.guidance.replan_keep_valid = true;
+    let mut env = ArmEnv::new(c).unwrap();
+    let period = (0.25f64 * 24.0).round() as usize;
+    let (mut kept, mut fresh) = (0, 0);
+    for seed in 0..10u64 {
+        env.reset_episode(Some(seed)).unwrap();
+        for k in 1..=200 {
+            let before = env.reference().cloned();
+            let (replans, failures) = (env.summary().replans, env.summary().replan_failures);
+            env.step_in_place(&[0.0; 7]).unwrap();
+            if env.outcome() != veer_env::Outcome::Running {
+                break;
+            }
+            if k % period != 0 {
+                continue;
+            }
+            let Some(r) = env.reference() else {
+                continue;
+            };
+            let starts_here = r
+                .q_at(k)
+                .iter()
+                .zip(env.q())
+                .all(|(a, b)| (a - b).abs() < 1e-9);
+            if before.as_ref() == Some(r) {
+                // kept, or a re-plan that failed (and keeps the reference)
+                let failed = env.summary().replan_failures > failures;
+                assert!(
+                    failed || env.summary().replans == replans,
+                    "seed {seed}, step {k}"
+                );
+                kept += usize::from(!failed);
+            } else {
+                fresh += 1;
+                assert!(
+                    starts_here,
+                    "seed {seed}, step {k}: a new plan starts at the arm"
+                );
+            }
+        }
+    }
+    assert!(kept > 10 && fresh > 10, "kept {kept}, fresh {fresh}");
+}
+
 /// (successes, collisions) of `policy` over `episodes` seeded episodes of the family.
 fn outcomes(mode: GuidanceMode, period: f64, policy: ScriptedPolicy, episodes: u64) -> (u32, u32) {
     let mut c = ArmEnvConfig::dynamic().with_guidance(mode);

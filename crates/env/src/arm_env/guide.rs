@@ -271,24 +271,8 @@ impl ArmEnv {
             return;
         }
         let dt = self.config.dt_s;
-        let steps = (self.config.guidance.replan_lookahead_s / dt).ceil() as usize;
-        let threshold = self.config.collision_margin_m;
-        let mut blocked = false;
-        let mut spheres = self.spheres.clone();
-        let mut poses = self.poses.clone();
         let knowledge = self.knowledge(self.time_s());
-        for j in self.k..=(self.k + steps).min(reference.end_step()) {
-            let t = j as f64 * dt;
-            for (s, (r, m)) in spheres.iter_mut().zip(&knowledge) {
-                *s = Sphere::new(m.position_at(t), *r);
-            }
-            self.robot.fk_unchecked(reference.q_at(j), &mut poses);
-            if self.model.min_signed_distance_unchecked(&poses, &spheres) < threshold {
-                blocked = true;
-                break;
-            }
-        }
-        if !blocked {
+        if !self.blocked_ahead(reference, &knowledge) {
             return;
         }
         self.summary.replans += 1;
@@ -316,6 +300,24 @@ impl ArmEnv {
         }
     }
 
+    /// Whether `reference` comes within the collision margin of the spheres moving as
+    /// `knowledge` says over the next `guidance.replan_lookahead_s`.
+    fn blocked_ahead(&self, reference: &Reference, knowledge: &[(f64, SphereMotion)]) -> bool {
+        let dt = self.config.dt_s;
+        let steps = (self.config.guidance.replan_lookahead_s / dt).ceil() as usize;
+        let threshold = self.config.collision_margin_m;
+        let mut spheres = self.spheres.clone();
+        let mut poses = self.poses.clone();
+        (self.k..=(self.k + steps).min(reference.end_step())).any(|j| {
+            let t = j as f64 * dt;
+            for (s, (r, m)) in spheres.iter_mut().zip(knowledge) {
+                *s = Sphere::new(m.position_at(t), *r);
+            }
+            self.robot.fk_unchecked(reference.q_at(j), &mut poses);
+            self.model.min_signed_distance_unchecked(&poses, &spheres) < threshold
+        })
+    }
+
     /// Periodic re-planning (`guidance.replan_period_s`): due when the last plan is that old.
     pub(super) fn replan_due(&self) -> bool {
         let g = &self.config.guidance;
@@ -333,9 +335,16 @@ impl ArmEnv {
     /// cover it. A failed plan keeps the reference.
     pub(super) fn replan_now(&mut self) {
         self.planned_k = self.k;
-        self.summary.replans += 1;
         let t0 = self.time_s();
         let snap = self.snapshot(t0);
+        if self.config.guidance.replan_keep_valid
+            && let (Some(r), Some(g)) = (&self.reference, &self.goal_q)
+            && self.planning().is_valid(g, &snap)
+            && !self.blocked_ahead(r, &self.knowledge(t0))
+        {
+            return;
+        }
+        self.summary.replans += 1;
         let mut rng = self.rng_plan.clone();
         let planning = self.planning();
         let goal = match &self.goal_q {
