@@ -6,7 +6,7 @@
 //!     [--replan-period S] [--episodes N] [--summary-only]
 //! ```
 //! Prints one JSON line per step (observation, action, a_hat, every reward term, distances,
-//! collision, success) and a summary line
+//! collision, success, the episode's re-plans and failed re-plans so far) and a summary line
 //! `{"episodes": N, "success_rate": x, "collision_rate": y, "timeout_rate": z, "mean_return": r,
 //! ...}` with also the compute per control step (the policy and the environment's step, its
 //! re-plans included: `mean_step_us`, `p99_step_us`, `max_step_us`, and `over_period`, the steps
@@ -183,6 +183,8 @@ fn run() -> anyhow::Result<()> {
                         "collision": i.collision, "success": i.success,
                         "ee_m": i.ee_m, "reference_target_m": i.reference_target_m,
                         "terminated": terminated, "truncated": truncated,
+                        "replans": env.summary().replans,
+                        "replan_failures": env.summary().replan_failures,
                     })
                 )?;
             }
