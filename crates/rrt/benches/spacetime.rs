@@ -14,12 +14,11 @@ mod common;
 use std::hint::black_box;
 use std::time::Instant;
 
-use common::{ArmValidity, centre, load_problems};
+use common::{ArmValidity, load_problems};
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use veer_kinematics::Robot;
-use veer_kinematics::nalgebra::Point3;
 use veer_rrt::{
     JointSpace, NearestNeighborKind, SpaceTimeConfig, SpaceTimeRrt, StateValidityChecker,
 };
@@ -52,7 +51,7 @@ impl Setup {
             for k in 0..PHASES {
                 let phase = k as f64 / PHASES as f64;
                 let ok = [(&p.start, 0.0), (&p.goal, 0.0)].iter().all(|(q, t)| {
-                    set_spheres(&mut free, &p.spheres, *t, phase);
+                    free.sweep_spheres(&p.spheres, *t, phase);
                     free.clearance(q).is_some_and(|c| c >= BUFFER_M)
                 });
                 if ok {
@@ -77,7 +76,7 @@ impl Setup {
         let p = &self.problems[c.problem];
         let mut validity = ArmValidity::new(self.robot.clone(), &p.spheres);
         let mut checker = |q: &[f64], t: f64| {
-            set_spheres(&mut validity, &p.spheres, t, c.phase);
+            validity.sweep_spheres(&p.spheres, t, c.phase);
             validity.clearance(q).is_some_and(|cl| cl >= BUFFER_M)
         };
         let mut planner = SpaceTimeRrt::new(SpaceTimeConfig {
@@ -96,13 +95,6 @@ impl Setup {
             .solve(&self.space, &mut checker, &p.start, 0.0, &p.goal, &mut rng)
             .ok()
             .map(|s| s.trajectory.times_s().to_vec())
-    }
-}
-
-fn set_spheres(v: &mut ArmValidity, statics: &[common::Sphere], t: f64, phase: f64) {
-    for (i, s) in statics.iter().enumerate() {
-        let c = centre(&s.center_m, i, t, phase);
-        v.spheres[i] = veer_collision::Sphere::new(Point3::from(c), s.radius_m);
     }
 }
 

@@ -5,11 +5,10 @@
 
 mod common;
 
-use common::{ArmValidity, IiwaChecker, MARGIN_M, Sphere, centre, load_problems, spheres_at};
+use common::{ArmValidity, IiwaChecker, MARGIN_M, Sphere, load_problems, spheres_at};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use veer_kinematics::Robot;
-use veer_kinematics::nalgebra::Point3;
 use veer_rrt::{
     ConfigurationSpace, JointSpace, SpaceTimeConfig, SpaceTimeRrt, StateValidityChecker,
 };
@@ -76,10 +75,7 @@ fn space_time_plan_avoids_the_moving_spheres_by_timing() {
         let mut planning = ArmValidity::new(robot.clone(), &p.spheres);
         let statics = p.spheres.clone();
         let mut checker = |q: &[f64], t: f64| {
-            for (i, s) in statics.iter().enumerate() {
-                let c = centre(&s.center_m, i, t, phase);
-                planning.spheres[i] = veer_collision::Sphere::new(Point3::from(c), s.radius_m);
-            }
+            planning.sweep_spheres(&statics, t, phase);
             planning.clearance(q).is_some_and(|c| c >= BUFFER_M)
         };
         let mut planner = SpaceTimeRrt::new(SpaceTimeConfig {

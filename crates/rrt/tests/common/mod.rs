@@ -280,6 +280,15 @@ pub struct ArmValidity {
 }
 
 impl ArmValidity {
+    /// Moves its spheres to where the spheres of `statics` are at time `t`, each swept by
+    /// [`centre`] at `phase`.
+    pub fn sweep_spheres(&mut self, statics: &[Sphere], t: f64, phase: f64) {
+        for (i, s) in statics.iter().enumerate() {
+            let c = centre(&s.center_m, i, t, phase);
+            self.spheres[i] = veer_collision::Sphere::new(Point3::from(c), s.radius_m);
+        }
+    }
+
     pub fn new(robot: Robot, spheres: &[Sphere]) -> Self {
         Self::with_max_states(
             robot,
