@@ -6,8 +6,13 @@
 //! cargo run --release --example sac_rrt -- --paper         # the paper's literal configuration
 //! cargo run --release --example sac_rrt -- --steps 2000    # a first look, about a minute
 //! cargo run --release --example sac_rrt -- --guidance residual --seed 1
-//! cargo run --release --example sac_rrt -- --n-envs 4 --gradient-steps 2   # 4 copies, ratio 1/2
+//! cargo run --release --example sac_rrt -- --n-envs 1   # one copy, one update per step
 //! ```
+//!
+//! By default two copies of the scene are stepped per iteration with one update after each
+//! (an update-to-data ratio of 1/2, `DEFAULT_COPIES`): twice the steps per second of one copy,
+//! policies as good (docs/results.md, "The main command"). `--paper`, `--variant` and other
+//! guidance step one copy unless `--n-envs` says otherwise.
 //!
 //! Trains with a progress bar, evaluates the deterministic policy on 100 episodes, writes the run
 //! folder (config, metrics, checkpoints, model, plots, report.md) under `runs/` and prints where.
@@ -30,6 +35,14 @@ const DEFAULT_VARIANT: (&str, &str) = (
      (50 RRT-tracker demonstrations cloned, one reference path, and DAgger: the tracker's \
      step from every state the learner visits joins them) reached 95% within 1,000-4,000 \
      steps, never fell below it, and ended at 100% on 10 seeds (0-2 at 100k steps)",
+);
+
+/// Copies of the scene stepped per iteration by default, and why (docs/results.md).
+const DEFAULT_COPIES: (usize, &str) = (
+    2,
+    "2 copies stepped per iteration, 1 update after each (ratio 1/2): twice the steps per \
+     second of one copy; on 5 fresh seeds it reached 95% after 2,000 steps (8-10 s), never fell \
+     below 95% and ended at 100%, as one copy does; --n-envs 1 for one copy",
 );
 
 /// mimalloc: a training allocates and frees large tensors thousands of times a second.
@@ -62,9 +75,10 @@ struct Args {
     /// the best measured with RRT guidance, none with other guidance.
     #[arg(long)]
     variant: Option<String>,
-    /// Copies of the scene stepped per iteration (default 1; docs/results.md measures 4 and 8).
-    #[arg(long, default_value_t = 1)]
-    n_envs: usize,
+    /// Copies of the scene stepped per iteration (default 2 with the default configuration,
+    /// see `DEFAULT_COPIES`, else 1; docs/results.md measures 1 to 8).
+    #[arg(long)]
+    n_envs: Option<usize>,
     /// Gradient steps per iteration (default 1): the update-to-data ratio is
     /// gradient_steps / n_envs.
     #[arg(long, default_value_t = 1)]
@@ -85,7 +99,7 @@ fn run() -> Result<()> {
     let guidance = parse_guidance(&args.guidance)?;
     let mut config = RunConfig::paper(Algo::Sac, guidance, args.seed);
     config.total_steps = args.steps;
-    config.set_loop(Some(args.n_envs), Some(args.gradient_steps), None);
+    let mut n_envs = args.n_envs.unwrap_or(1);
     let variant = match (&args.variant, args.paper, guidance) {
         (Some(v), _, _) => Some(v.as_str()),
         (None, false, GuidanceMode::Rrt) => {
@@ -94,11 +108,16 @@ fn run() -> Result<()> {
                 "configuration: {} ({})",
                 DEFAULT_VARIANT.0, DEFAULT_VARIANT.1
             )?;
+            if args.n_envs.is_none() {
+                n_envs = DEFAULT_COPIES.0;
+                writeln!(out, "training loop: {}", DEFAULT_COPIES.1)?;
+            }
             writeln!(out, "the paper's literal configuration: add --paper")?;
             Some(DEFAULT_VARIANT.0)
         }
         _ => None,
     };
+    config.set_loop(Some(n_envs), Some(args.gradient_steps), None);
     match variant {
         Some(v) => apply_variant(&mut config, v)?,
         None => writeln!(

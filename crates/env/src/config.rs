@@ -313,7 +313,7 @@ pub struct GuidanceConfig {
     pub replan_lookahead_s: f64,
     /// `Replan`: most re-plans per episode, in `[0, 100,000]`. Default 4.
     pub replan_max: usize,
-    /// `Residual`: the reference the feed-forward tracker follows. Default space-time.
+    /// `Residual`: the reference the feed-forward tracker follows. Default RRT.
     pub residual_reference: ReferenceKind,
     /// `Residual`: joint velocity per unit of `a_hat` added to the tracker, as a fraction of
     /// `action.radps_per_unit`, in `[0, 10]`. Default 0.5.

@@ -19,7 +19,7 @@ use crate::{Error, Result};
 pub const BASELINES_JSON: &str = "baselines.json";
 
 /// The baselines, by name, with what each is.
-pub const BASELINES: [(&str, &str); 6] = [
+pub const BASELINES: [(&str, &str); 7] = [
     (
         "straight",
         "joint-space straight line to an IK goal at full speed (no planner)",
@@ -43,6 +43,10 @@ pub const BASELINES: [(&str, &str); 6] = [
     (
         "replan_cbf",
         "replan behind a control-barrier QP on the joint velocities (Clarabel)",
+    ),
+    (
+        "spacetime_cbf",
+        "spacetime_cv behind the control-barrier QP of replan_cbf",
     ),
 ];
 
@@ -116,10 +120,14 @@ pub fn baseline_setup(name: &str, scene: &ArmEnvConfig) -> Result<(ArmEnvConfig,
                 _ => ScriptedPolicy::Reference,
             }
         }
-        "spacetime_cv" => {
+        "spacetime_cv" | "spacetime_cbf" => {
             c.guidance.mode = GuidanceMode::SpaceTime;
             c.guidance.replan_period_s = period;
-            ScriptedPolicy::Reference
+            if name == "spacetime_cbf" {
+                ScriptedPolicy::SafeReference(safety(SafetyKind::Cbf))
+            } else {
+                ScriptedPolicy::Reference
+            }
         }
         "oracle_spacetime" => {
             c.guidance.mode = GuidanceMode::SpaceTime;
@@ -223,6 +231,28 @@ pub fn read_baselines(dir: &Path) -> Result<Option<Vec<BaselineRow>>> {
 mod tests {
     use super::*;
     use veer_env::Prediction;
+
+    /// On the first three held-out episodes of the dynamic preset, the space-time plan on
+    /// constant-velocity predictions runs into a sphere that turned in two; behind the control
+    /// barrier the same planner hits none and reaches the target in all three.
+    #[test]
+    fn the_shield_keeps_the_space_time_plan_clear() {
+        let scene = ArmEnvConfig::dynamic();
+        let (config, policy) = baseline_setup("spacetime_cbf", &scene).unwrap();
+        assert_eq!(config.guidance.mode, GuidanceMode::SpaceTime);
+        assert!(matches!(
+            policy,
+            ScriptedPolicy::SafeReference(SafetyConfig {
+                kind: SafetyKind::Cbf,
+                ..
+            })
+        ));
+        let plan = evaluate_baseline("spacetime_cv", &scene, 3, 2_000_000).unwrap();
+        assert!(plan.stats.collision_rate > 0.6, "{:?}", plan.stats);
+        let shielded = evaluate_baseline("spacetime_cbf", &scene, 3, 2_000_000).unwrap();
+        assert_eq!(shielded.stats.collision_rate, 0.0);
+        assert_eq!(shielded.stats.success_rate, 1.0);
+    }
 
     #[test]
     fn the_oracle_is_a_reference_not_a_baseline() {

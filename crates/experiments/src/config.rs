@@ -145,7 +145,7 @@ pub struct RunConfig {
 /// velocities, no tracker; the RRT path reaches the agent through its observation, its reward
 /// and, in the `demo` ones, demonstrations), with what each changes. `docs/results.md` has
 /// their screening.
-pub const VARIANTS: [(&str, &str); 18] = [
+pub const VARIANTS: [(&str, &str); 19] = [
     (
         "fixedref",
         "the planner seeded the same at every reset: one reference path, a function of time",
@@ -212,6 +212,10 @@ pub const VARIANTS: [(&str, &str); 18] = [
         "demo_bc_cbf with the residual at a quarter of full speed (residual mode)",
     ),
     (
+        "demo_bc_cbf_quarter_scaled",
+        "demo_bc_cbf_quarter with every update's rewards times 1/1,000 (the temperature with them): the critics' targets near unit scale",
+    ),
+    (
         "demo_bc_cbf_quarter_oracle",
         "demo_bc_cbf_quarter taught by the oracle (plans on the spheres' true future) with DAgger on every step",
     ),
@@ -221,6 +225,12 @@ pub const VARIANTS: [(&str, &str); 18] = [
 /// that hovering just outside the success radius earns a bootstrapping learner, where the
 /// default 40,000 is 1.23 times it, a margin a critic's errors erase.
 pub const HOVER_PROOF_BONUS: f64 = 100_000.0;
+
+/// The reward scale of `demo_bc_cbf_quarter_scaled`: the dynamic family's returns reach
+/// 40,000 (the success bonus), a scale that critics trained at the paper's learning rate of
+/// 5e-5 take thousands of updates to reach (their mean value 550 after 2,000 updates on the
+/// full-speed family, 3,800 with the rewards scaled; docs/results.md).
+pub const SCALED_REWARD: f64 = 1e-3;
 
 /// Applies the named variant of [`VARIANTS`] to `config` and names it so.
 pub fn apply_variant(config: &mut RunConfig, name: &str) -> Result<()> {
@@ -247,11 +257,22 @@ pub fn apply_variant(config: &mut RunConfig, name: &str) -> Result<()> {
         "demo" => demos(config, false, false),
         "demo_bc" => demos(config, true, false),
         "cbf" => config.env.safety.kind = veer_env::SafetyKind::Cbf,
-        "demo_bc_cbf" | "demo_bc_cbf_quarter" | "demo_bc_cbf_quarter_oracle" => {
+        "demo_bc_cbf"
+        | "demo_bc_cbf_quarter"
+        | "demo_bc_cbf_quarter_oracle"
+        | "demo_bc_cbf_quarter_scaled" => {
             demos(config, true, false);
             config.env.safety.kind = veer_env::SafetyKind::Cbf;
             if name != "demo_bc_cbf" {
                 config.env.guidance.residual_scale = 0.25;
+            }
+            if name == "demo_bc_cbf_quarter_scaled" {
+                config.sac.reward_scale = SCALED_REWARD;
+                config.ddpg.reward_scale = SCALED_REWARD;
+                // The same objective: the temperature weighs entropy against rewards.
+                if let veer_sac::EntCoef::Fixed(alpha) = config.sac.ent_coef {
+                    config.sac.ent_coef = veer_sac::EntCoef::Fixed(alpha * SCALED_REWARD);
+                }
             }
             if name == "demo_bc_cbf_quarter_oracle" {
                 config.teacher = Teacher::Oracle;

@@ -91,6 +91,11 @@ pub struct LoopConfig {
     /// default) turns it off.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub dagger_every: u64,
+    /// Every minibatch's rewards are multiplied by this before an update (the replay buffer,
+    /// the demonstrations and the reported returns keep the environment's), so that the
+    /// critics' targets sit near unit scale. Default 1 (unchanged).
+    #[serde(default = "unit", skip_serializing_if = "is_unit")]
+    pub reward_scale: f64,
 }
 
 impl LoopConfig {
@@ -122,6 +127,14 @@ fn is_one(n: &usize) -> bool {
 
 fn is_zero(n: &u64) -> bool {
     *n == 0
+}
+
+fn unit() -> f64 {
+    1.0
+}
+
+fn is_unit(x: &f64) -> bool {
+    *x == 1.0
 }
 
 /// One copy's episode under way, as a resumed run needs it.
@@ -395,6 +408,12 @@ impl OffPolicyTrainer {
             return Err(Error::InvalidConfig {
                 field: "batch_size/train_freq/n_envs",
                 reason: "must be at least 1".into(),
+            });
+        }
+        if !(config.reward_scale > 0.0 && config.reward_scale.is_finite()) {
+            return Err(Error::InvalidConfig {
+                field: "reward_scale",
+                reason: format!("{} is not a positive finite number", config.reward_scale),
             });
         }
         let buffer = ReplayBuffer::new(obs_dim, act_dim, config.buffer_size)?;
@@ -907,6 +926,10 @@ impl OffPolicyTrainer {
                             &mut self.state.rng_batch,
                             &mut self.batch,
                         )?,
+                    }
+                    if self.config.reward_scale != 1.0 {
+                        let scale = self.config.reward_scale as f32;
+                        self.batch.rewards.iter_mut().for_each(|r| *r *= scale);
                     }
                     let m = agent.update(&self.batch, &mut self.state.rng_update)?;
                     self.state.num_updates += 1;

@@ -465,6 +465,7 @@ fn divergence_is_reported_as_such() {
         log_interval_updates: 0,
         demo_batch_share: None,
         dagger_every: 0,
+        reward_scale: 1.0,
     };
     let mut trainer = veer_rl::OffPolicyTrainer::new(config, 1, 1).unwrap();
     let e = trainer
@@ -484,6 +485,8 @@ struct Counting {
     explored: std::cell::Cell<usize>,
     updates: usize,
     action: f32,
+    /// The rewards of every minibatch it was updated on.
+    rewards: Vec<Vec<f32>>,
 }
 
 impl Counting {
@@ -517,10 +520,11 @@ impl veer_rl::OffPolicyAgent for Counting {
     }
     fn update(
         &mut self,
-        _batch: &veer_rl::Batch,
+        batch: &veer_rl::Batch,
         _rng: &mut rand_chacha::ChaCha8Rng,
     ) -> veer_rl::Result<Vec<(&'static str, f64)>> {
         self.updates += 1;
+        self.rewards.push(batch.rewards.clone());
         Ok(Vec::new())
     }
     fn save_model(&self, _dir: &std::path::Path) -> veer_rl::Result<()> {
@@ -601,6 +605,7 @@ fn vectorised_loop_follows_sb3s_schedule() {
         log_interval_updates: 0,
         demo_batch_share: None,
         dagger_every: 0,
+        reward_scale: 1.0,
     };
     assert_eq!(config.updates_after(60), 9);
     assert!((config.update_to_data_ratio() - 1.0 / 6.0).abs() < 1e-12);
@@ -669,6 +674,7 @@ fn dagger_adds_the_teachers_step_from_the_learners_states() {
         log_interval_updates: 0,
         demo_batch_share: Some(0.5),
         dagger_every: 3,
+        reward_scale: 1.0,
     };
     let toy = || vec![veer_rl::ToyReach::new(7, 0.0); 2];
     let mut teacher = |_: &mut veer_rl::ToyReach, _: &[f32], a: &mut [f32]| {
@@ -728,4 +734,76 @@ fn dagger_adds_the_teachers_step_from_the_learners_states() {
         .learn_vec_taught(&mut agent, &mut toy(), 30, &mut [], &mut teacher)
         .unwrap_err();
     assert!(e.to_string().contains("demonstrations"), "{e}");
+}
+
+/// `reward_scale` multiplies what each update sees, and only that: the same minibatches are
+/// drawn, each reward times the scale, while the replay buffer, the episodes' returns and
+/// the demonstrations keep the environment's rewards.
+#[test]
+fn reward_scale_scales_the_updates_rewards_only() {
+    let run = |reward_scale: f64| {
+        let config = veer_rl::LoopConfig {
+            seed: 5,
+            learning_starts: 4,
+            batch_size: 8,
+            train_freq: 1,
+            gradient_steps: 1,
+            n_envs: 1,
+            buffer_size: 1000,
+            log_interval_updates: 0,
+            demo_batch_share: Some(0.25),
+            dagger_every: 0,
+            reward_scale,
+        };
+        let mut trainer = veer_rl::OffPolicyTrainer::new(config, 1, 1).unwrap();
+        let mut env = veer_rl::ToyReach::new(7, 0.0);
+        let mut teacher = |_: &mut veer_rl::ToyReach, _: &[f32], a: &mut [f32]| {
+            a[0] = -0.5;
+            Ok(())
+        };
+        trainer
+            .collect_demonstrations(&mut env, 2, &mut teacher)
+            .unwrap();
+        let mut agent = Counting::exploring(0.3);
+        trainer.learn(&mut agent, &mut env, 40, &mut []).unwrap();
+        let rewards = |b: &veer_rl::ReplayBuffer| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+            b.sample(1000, &mut rng).unwrap().rewards
+        };
+        let kept = (
+            rewards(&trainer.buffer),
+            rewards(trainer.demos.as_ref().unwrap()),
+            trainer.state,
+        );
+        (agent.rewards, kept)
+    };
+    let (plain, plain_kept) = run(1.0);
+    let (scaled, scaled_kept) = run(0.001);
+    assert_eq!(plain.len(), 36);
+    assert_eq!(plain.len(), scaled.len());
+    assert!(plain.iter().flatten().any(|r| *r != 0.0));
+    for (p, s) in plain.iter().zip(&scaled) {
+        for (rp, rs) in p.iter().zip(s) {
+            assert_eq!(*rs, rp * 0.001f32);
+        }
+    }
+    assert_eq!(plain_kept, scaled_kept);
+
+    for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        let config = veer_rl::LoopConfig {
+            seed: 0,
+            learning_starts: 0,
+            batch_size: 1,
+            train_freq: 1,
+            gradient_steps: 1,
+            n_envs: 1,
+            buffer_size: 10,
+            log_interval_updates: 0,
+            demo_batch_share: None,
+            dagger_every: 0,
+            reward_scale: bad,
+        };
+        let e = veer_rl::OffPolicyTrainer::new(config, 1, 1).unwrap_err();
+        assert!(e.to_string().contains("reward_scale"), "{e}");
+    }
 }

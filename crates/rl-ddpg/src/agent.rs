@@ -37,6 +37,11 @@ pub struct DdpgConfig {
     pub tau: f64,
     /// Discount factor. Default 0.99.
     pub gamma: f64,
+    /// Every minibatch's rewards are multiplied by this before an update (the buffers and
+    /// the reported returns keep the environment's), so that the critics' targets sit near
+    /// unit scale. Default 1 (unchanged).
+    #[serde(skip_serializing_if = "is_unit")]
+    pub reward_scale: f64,
     /// Iterations (one step of every copy) between training rounds. Default 1.
     pub train_freq: u64,
     /// Gradient steps per training round. Default 1.
@@ -67,6 +72,7 @@ impl Default for DdpgConfig {
             batch_size: 256,
             tau: 0.005,
             gamma: 0.99,
+            reward_scale: 1.0,
             train_freq: 1,
             gradient_steps: 1,
             n_envs: 1,
@@ -477,6 +483,7 @@ impl Ddpg {
             log_interval_updates: config.log_interval_updates,
             demo_batch_share: config.demo.batch_share,
             dagger_every: config.demo.dagger_every,
+            reward_scale: config.reward_scale,
         };
         let predict_rng = RefCell::new(ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed));
         let nets = DdpgNets::new(config, obs_space, action_space, device)?;
@@ -563,4 +570,8 @@ impl Policy for Ddpg {
     fn act(&self, obs: &[f32], deterministic: bool, rng: &mut ChaCha8Rng) -> Result<Vec<f32>> {
         self.nets.act(obs, deterministic, rng)
     }
+}
+
+fn is_unit(x: &f64) -> bool {
+    *x == 1.0
 }

@@ -631,6 +631,7 @@ impl Sac {
             log_interval_updates: config.log_interval_updates,
             demo_batch_share: config.demo.batch_share,
             dagger_every: config.demo.dagger_every,
+            reward_scale: config.reward_scale,
         };
         let predict_rng = RefCell::new(ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed));
         let nets = SacNets::new(config, obs_space, action_space, device)?;

@@ -33,6 +33,11 @@ pub struct SacConfig {
     pub tau: f64,
     /// Discount factor. Default 0.99.
     pub gamma: f64,
+    /// Every minibatch's rewards are multiplied by this before an update (the buffers and
+    /// the reported returns keep the environment's), so that the critics' targets sit near
+    /// unit scale. Default 1 (unchanged).
+    #[serde(skip_serializing_if = "is_unit")]
+    pub reward_scale: f64,
     /// Iterations (one step of every copy) between training rounds. Default 1.
     pub train_freq: u64,
     /// Gradient steps per training round. Default 1.
@@ -71,6 +76,7 @@ impl Default for SacConfig {
             batch_size: 256,
             tau: 0.005,
             gamma: 0.99,
+            reward_scale: 1.0,
             train_freq: 1,
             gradient_steps: 1,
             n_envs: 1,
@@ -164,4 +170,8 @@ impl SacConfig {
             _ => Ok(()),
         }
     }
+}
+
+fn is_unit(x: &f64) -> bool {
+    *x == 1.0
 }

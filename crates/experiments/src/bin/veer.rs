@@ -73,9 +73,10 @@ enum Command {
         eval_every: Option<u64>,
         /// A named configuration of the paper's architecture, applied over --config: fixedref,
         /// potential, waypoint, tuned, extended, demo, demo_bc, demo_bc_fixedref,
-        /// demo_bc_fixedref_bonus, demo_bc_fixedref_lag, demo_bc_fixedref_potential, demo_bcq_fixedref,
-        /// demo_bcheavy_fixedref, cbf, demo_bc_cbf,
-        /// demo_bc_cbf_quarter.
+        /// demo_bc_fixedref_bonus, demo_bc_fixedref_dagger, demo_bc_fixedref_lag,
+        /// demo_bc_fixedref_potential, demo_bcq_fixedref, demo_bcheavy_fixedref, cbf,
+        /// demo_bc_cbf, demo_bc_cbf_quarter, demo_bc_cbf_quarter_oracle,
+        /// demo_bc_cbf_quarter_scaled.
         #[arg(long)]
         variant: Option<String>,
         /// The scene: a preset (paper, dynamic) or a scenario file (fields of ArmEnvConfig); it
