@@ -40,7 +40,6 @@ pub struct DdpgConfig {
     /// Every minibatch's rewards are multiplied by this before an update (the buffers and
     /// the reported returns keep the environment's), so that the critics' targets sit near
     /// unit scale. Default 1 (unchanged).
-    #[serde(skip_serializing_if = "is_unit")]
     pub reward_scale: f64,
     /// Iterations (one step of every copy) between training rounds. Default 1.
     pub train_freq: u64,
@@ -570,8 +569,4 @@ impl Policy for Ddpg {
     fn act(&self, obs: &[f32], deterministic: bool, rng: &mut ChaCha8Rng) -> Result<Vec<f32>> {
         self.nets.act(obs, deterministic, rng)
     }
-}
-
-fn is_unit(x: &f64) -> bool {
-    *x == 1.0
 }

@@ -36,7 +36,6 @@ pub struct SacConfig {
     /// Every minibatch's rewards are multiplied by this before an update (the buffers and
     /// the reported returns keep the environment's), so that the critics' targets sit near
     /// unit scale. Default 1 (unchanged).
-    #[serde(skip_serializing_if = "is_unit")]
     pub reward_scale: f64,
     /// Iterations (one step of every copy) between training rounds. Default 1.
     pub train_freq: u64,
@@ -170,8 +169,4 @@ impl SacConfig {
             _ => Ok(()),
         }
     }
-}
-
-fn is_unit(x: &f64) -> bool {
-    *x == 1.0
 }
