@@ -194,6 +194,11 @@ pub enum Prediction {
     /// The present only: each sphere's position and velocity now, extrapolated at constant
     /// velocity (what a robot's perception gives).
     ConstantVelocity,
+    /// The present as `ConstantVelocity`, held where the sphere would leave a family's sphere
+    /// box (`family.sphere_min_m`..`sphere_max_m`), in which every run of a family's sphere
+    /// ends: the sphere's path to the box's wall, not through it. What a planner that knows
+    /// the spheres' workspace predicts; on a scene without a family, `ConstantVelocity`.
+    ConstantVelocityInBox,
     /// A family's whole future as the simulator drew it at reset, every turn to come:
     /// knowledge no robot has. For an upper reference of what planning could reach on a
     /// family (the `oracle_spacetime` baseline), not for a controller to be compared with.

@@ -144,6 +144,33 @@ impl SphereMotion {
         })
     }
 
+    /// [`predicted_from`](Self::predicted_from) held where it would leave the box
+    /// `lo`..`hi`: the straight run to the box's wall at the current velocity, then still.
+    pub fn predicted_in_box_from(&self, t_s: f64, lo: &[f64; 3], hi: &[f64; 3]) -> SphereMotion {
+        let p = self.position_at(t_s);
+        let v = self.velocity_at(t_s);
+        let speed = v.norm();
+        // the time to the first wall the ray meets (none: still, or already outside)
+        let mut exit_s = f64::INFINITY;
+        for a in 0..3 {
+            let wall = if v[a] > 0.0 {
+                hi[a]
+            } else if v[a] < 0.0 {
+                lo[a]
+            } else {
+                continue;
+            };
+            exit_s = exit_s.min(((wall - p[a]) / v[a]).max(0.0));
+        }
+        if speed <= 0.0 || !exit_s.is_finite() {
+            return self.predicted_from(t_s);
+        }
+        SphereMotion::Waypoints(Waypoints {
+            times_s: vec![t_s, t_s + exit_s],
+            points_m: vec![p, p + v * exit_s],
+        })
+    }
+
     /// The back-and-forth motion, if it is one.
     pub fn as_back_and_forth(&self) -> Option<&BackAndForth> {
         match self {

@@ -445,3 +445,54 @@ fn the_oracle_teacher_steers_the_residual_towards_its_plan_and_changes_nothing()
     }
     assert!(planned >= 2, "the oracle planned {planned} of 6");
 }
+
+#[test]
+fn the_in_box_prediction_ends_at_the_wall_beyond_which_no_run_goes() {
+    let f = SceneFamily::default();
+    let mut env = dynamic(GuidanceMode::None);
+    let mut turns_seen = 0;
+    for seed in 0..20u64 {
+        env.reset_episode(Some(seed)).unwrap();
+        for (_, m) in env.obstacles() {
+            let SphereMotion::Waypoints(w) = m else {
+                panic!("a family sphere moves between waypoints")
+            };
+            for k in 0..50 {
+                let t = 0.25 * k as f64;
+                let pred = m.predicted_in_box_from(t, &f.sphere_min_m, &f.sphere_max_m);
+                let v = m.velocity_at(t);
+                // the prediction holds at a wall of the box
+                let end = pred.position_at(t + 100.0);
+                // and goes there from where the sphere is now, at its velocity
+                let half = 0.5 * (end - m.position_at(t)).norm() / v.norm();
+                assert!((pred.position_at(t) - m.position_at(t)).norm() < 1e-12);
+                assert!((pred.position_at(t + half) - m.position_at(t) - v * half).norm() < 1e-9);
+                assert!(inside(&end, &f.sphere_min_m, &f.sphere_max_m), "{end}");
+                let on_wall = (0..3).any(|a| {
+                    (end[a] - f.sphere_min_m[a]).abs() < 1e-9
+                        || (end[a] - f.sphere_max_m[a]).abs() < 1e-9
+                });
+                assert!(on_wall, "seed {seed} t {t}: {end}");
+                // the run now going ends at or before that wall, on the predicted ray
+                let i = w.times_s.partition_point(|&s| s <= t);
+                if i == 0 || i >= w.times_s.len() {
+                    continue;
+                }
+                let run_end = w.points_m[i];
+                let along = (run_end - m.position_at(t)).dot(&v) / v.norm_squared();
+                let predicted = pred.position_at(t + along);
+                assert!((predicted - run_end).norm() < 1e-9, "seed {seed} t {t}");
+                assert!(
+                    (end - m.position_at(t)).norm() + 1e-9 >= (run_end - m.position_at(t)).norm()
+                );
+                // and a constant-velocity prediction goes through it
+                turns_seen += usize::from(!inside(
+                    &m.predicted_from(t).position_at(t + 100.0),
+                    &f.sphere_min_m,
+                    &f.sphere_max_m,
+                ));
+            }
+        }
+    }
+    assert!(turns_seen > 100, "{turns_seen}");
+}

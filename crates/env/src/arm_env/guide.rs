@@ -35,7 +35,8 @@ impl ArmEnv {
     }
 
     /// The spheres' motion as the planners know it at `t_s` (`guidance.prediction`): their
-    /// motion itself, or each going on at its current velocity.
+    /// motion itself, or each going on at its current velocity (to the sphere box's wall with
+    /// `ConstantVelocityInBox`).
     pub(super) fn knowledge(&self, t_s: f64) -> Vec<(f64, SphereMotion)> {
         match self.config.guidance.prediction {
             Prediction::Known | Prediction::Oracle => self.motions.clone(),
@@ -43,6 +44,17 @@ impl ArmEnv {
                 .motions
                 .iter()
                 .map(|(r, m)| (*r, m.predicted_from(t_s)))
+                .collect(),
+            Prediction::ConstantVelocityInBox => self
+                .motions
+                .iter()
+                .map(|(r, m)| {
+                    let p = match &self.config.family {
+                        Some(f) => m.predicted_in_box_from(t_s, &f.sphere_min_m, &f.sphere_max_m),
+                        None => m.predicted_from(t_s),
+                    };
+                    (*r, p)
+                })
                 .collect(),
         }
     }
