@@ -20,7 +20,9 @@ pub use model::{
     RobotCollisionModel, SphereSet,
 };
 pub use obstacle::{BackAndForth, Motion, ObstacleMotion, Sphere, SphereObstacle};
-pub use self_collision::{AllowedCollisionMatrix, DerivedAcm, PairReach, SelfCollision};
+pub use self_collision::{
+    AllowedCollisionMatrix, DerivedAcm, PairReach, SelfCollision, segment_segment_closest,
+};
 pub use shape::{CollisionShape, ShapeKind};
 
 pub use parry3d_f64 as parry;

@@ -262,13 +262,25 @@ pub struct SelfCollision {
     pub signed_distance_m: f64,
 }
 
-/// Closest points between segments `p1 q1` and `p2 q2` (Ericson, Real-Time Collision Detection, 5.1.9).
+/// Distance between segments `p1 q1` and `p2 q2`, m.
 pub(crate) fn segment_segment_distance(
     p1: &Point3<f64>,
     q1: &Point3<f64>,
     p2: &Point3<f64>,
     q2: &Point3<f64>,
 ) -> f64 {
+    segment_segment_closest(p1, q1, p2, q2).2
+}
+
+/// Closest points between segments `p1 q1` and `p2 q2` (Ericson, Real-Time Collision
+/// Detection, 5.1.9): the fraction `s` along the first, `t` along the second (each in
+/// `[0, 1]`), and their distance, m.
+pub fn segment_segment_closest(
+    p1: &Point3<f64>,
+    q1: &Point3<f64>,
+    p2: &Point3<f64>,
+    q2: &Point3<f64>,
+) -> (f64, f64, f64) {
     let d1 = q1 - p1;
     let d2 = q2 - p2;
     let r = p1 - p2;
@@ -278,7 +290,7 @@ pub(crate) fn segment_segment_distance(
     let eps = 1e-300;
     let (s, t);
     if a <= eps && e <= eps {
-        return r.norm();
+        return (0.0, 0.0, r.norm());
     }
     if a <= eps {
         s = 0.0;
@@ -308,7 +320,7 @@ pub(crate) fn segment_segment_distance(
             t = t0;
         }
     }
-    ((p1 + d1 * s) - (p2 + d2 * t)).norm()
+    (s, t, ((p1 + d1 * s) - (p2 + d2 * t)).norm())
 }
 
 /// A sphere or capsule as a world segment and radius.

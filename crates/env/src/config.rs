@@ -199,6 +199,12 @@ pub enum Prediction {
     /// ends: the sphere's path to the box's wall, not through it. What a planner that knows
     /// the spheres' workspace predicts; on a scene without a family, `ConstantVelocity`.
     ConstantVelocityInBox,
+    /// `ConstantVelocityInBox`, held instead where the sphere's run passes closest to the way
+    /// from the start's end effector to the target, when it passes within the family's
+    /// `crossing_jitter_m` (times sqrt 3) of it: where half of a family's waypoints lie, so where
+    /// a sphere heading across the way most often turns. A prior on the family's motion that a
+    /// learner could acquire from experience, written by hand; not for the paper's scene.
+    ConstantVelocityToWay,
     /// A family's whole future as the simulator drew it at reset, every turn to come:
     /// knowledge no robot has. For an upper reference of what planning could reach on a
     /// family (the `oracle_spacetime` baseline), not for a controller to be compared with.

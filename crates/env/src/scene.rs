@@ -8,7 +8,9 @@
 use nalgebra::{Point3, Vector3};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
-use veer_collision::{BackAndForth, ObstacleMotion, RobotCollisionModel, Sphere};
+use veer_collision::{
+    BackAndForth, ObstacleMotion, RobotCollisionModel, Sphere, segment_segment_closest,
+};
 use veer_kinematics::{IkConfig, Robot};
 
 use crate::config::SceneFamily;
@@ -168,6 +170,32 @@ impl SphereMotion {
         SphereMotion::Waypoints(Waypoints {
             times_s: vec![t_s, t_s + exit_s],
             points_m: vec![p, p + v * exit_s],
+        })
+    }
+
+    /// [`predicted_in_box_from`](Self::predicted_in_box_from), held instead where its run to
+    /// the box's wall passes closest to the segment `way`, if it passes within `reach_m` of it.
+    pub fn predicted_to_way_from(
+        &self,
+        t_s: f64,
+        lo: &[f64; 3],
+        hi: &[f64; 3],
+        way: [Point3<f64>; 2],
+        reach_m: f64,
+    ) -> SphereMotion {
+        let boxed = self.predicted_in_box_from(t_s, lo, hi);
+        let SphereMotion::Waypoints(w) = &boxed else {
+            return boxed;
+        };
+        let (p, wall) = (w.points_m[0], w.points_m[1]);
+        let (u, _, gap_m) = segment_segment_closest(&p, &wall, &way[0], &way[1]);
+        if gap_m > reach_m {
+            return boxed;
+        }
+        let t_end = w.times_s[0] + u * (w.times_s[1] - w.times_s[0]);
+        SphereMotion::Waypoints(Waypoints {
+            times_s: vec![w.times_s[0], t_end],
+            points_m: vec![p, p + (wall - p) * u],
         })
     }
 
@@ -432,5 +460,40 @@ mod tests {
         assert!(
             (p.position_at(1.2) - (m.position_at(1.0) + m.velocity_at(1.0) * 0.2)).norm() < 1e-12
         );
+    }
+
+    #[test]
+    fn the_way_prediction_holds_where_the_run_crosses_the_way() {
+        let (lo, hi) = ([0.25, -0.5, 0.15], [0.85, 0.5, 1.2]);
+        let way = [Point3::new(0.5, 0.0, 1.2), Point3::new(0.5, 0.0, 0.3)];
+        let across = SphereMotion::ConstantVelocity(ConstantVelocity {
+            origin_m: Point3::new(0.5, -0.4, 0.5),
+            velocity_mps: Vector3::new(0.0, 0.2, 0.0),
+            t0_s: 0.0,
+        });
+        let p = across.predicted_to_way_from(1.0, &lo, &hi, way, 0.17);
+        // at t = 1 s it is at y = -0.2 and meets the way at y = 0 one second later
+        assert!((p.position_at(1.5) - Point3::new(0.5, -0.1, 0.5)).norm() < 1e-12);
+        assert!((p.position_at(2.0) - Point3::new(0.5, 0.0, 0.5)).norm() < 1e-12);
+        assert!((p.position_at(9.0) - Point3::new(0.5, 0.0, 0.5)).norm() < 1e-12);
+        // beside the way, farther than the reach: to the box's wall (y = 0.5) as in the box
+        let beside = SphereMotion::ConstantVelocity(ConstantVelocity {
+            origin_m: Point3::new(0.8, -0.4, 0.5),
+            ..match across {
+                SphereMotion::ConstantVelocity(c) => c,
+                _ => unreachable!(),
+            }
+        });
+        let p = beside.predicted_to_way_from(0.0, &lo, &hi, way, 0.17);
+        assert_eq!(p, beside.predicted_in_box_from(0.0, &lo, &hi));
+        assert!((p.position_at(9.0) - Point3::new(0.8, 0.5, 0.5)).norm() < 1e-12);
+        // a run along the way, 0.1 m beside it: held where it is, its nearest point
+        let along = SphereMotion::ConstantVelocity(ConstantVelocity {
+            origin_m: Point3::new(0.6, 0.0, 1.0),
+            velocity_mps: Vector3::new(0.0, 0.0, -0.2),
+            t0_s: 0.0,
+        });
+        let p = along.predicted_to_way_from(0.0, &lo, &hi, way, 0.17);
+        assert!((p.position_at(5.0) - Point3::new(0.6, 0.0, 1.0)).norm() < 1e-12);
     }
 }

@@ -1,7 +1,7 @@
 //! The episode's guidance: the goal configuration, the plan at reset and the re-plans, the
 //! reward's current target on the reference, and the tracking controller.
 
-use nalgebra::Vector3;
+use nalgebra::{Point3, Vector3};
 use veer_collision::{ObstacleMotion, Sphere};
 
 use super::ArmEnv;
@@ -36,7 +36,8 @@ impl ArmEnv {
 
     /// The spheres' motion as the planners know it at `t_s` (`guidance.prediction`): their
     /// motion itself, or each going on at its current velocity (to the sphere box's wall with
-    /// `ConstantVelocityInBox`).
+    /// `ConstantVelocityInBox`, or to where it meets the way to the target with
+    /// `ConstantVelocityToWay`).
     pub(super) fn knowledge(&self, t_s: f64) -> Vec<(f64, SphereMotion)> {
         match self.config.guidance.prediction {
             Prediction::Known | Prediction::Oracle => self.motions.clone(),
@@ -45,11 +46,26 @@ impl ArmEnv {
                 .iter()
                 .map(|(r, m)| (*r, m.predicted_from(t_s)))
                 .collect(),
-            Prediction::ConstantVelocityInBox => self
+            Prediction::ConstantVelocityInBox | Prediction::ConstantVelocityToWay => self
                 .motions
                 .iter()
                 .map(|(r, m)| {
                     let p = match &self.config.family {
+                        Some(f)
+                            if self.config.guidance.prediction
+                                == Prediction::ConstantVelocityToWay =>
+                        {
+                            let way = [Point3::from(self.start_ee), Point3::from(self.target)];
+                            // within the jitter in every coordinate: within sqrt(3) of it
+                            let reach = f.crossing_jitter_m * 3f64.sqrt();
+                            m.predicted_to_way_from(
+                                t_s,
+                                &f.sphere_min_m,
+                                &f.sphere_max_m,
+                                way,
+                                reach,
+                            )
+                        }
                         Some(f) => m.predicted_in_box_from(t_s, &f.sphere_min_m, &f.sphere_max_m),
                         None => m.predicted_from(t_s),
                     };

@@ -135,6 +135,8 @@ pub struct ArmEnv {
     q: Vec<f64>,
     k: usize,
     ee: Vector3<f64>,
+    /// The end effector at the episode's start, m (one end of a family's way to the target).
+    start_ee: Vector3<f64>,
     reference: Option<Reference>,
     /// `Waypoint` guidance: the reference's thinned end-effector path, and the next one's index.
     waypoints: Vec<Vector3<f64>>,
@@ -296,6 +298,7 @@ impl ArmEnv {
             planned_k: 0,
             k: 0,
             ee: Vector3::zeros(),
+            start_ee: Vector3::zeros(),
             reference: None,
             waypoints: Vec::new(),
             waypoint: 0,
@@ -494,6 +497,8 @@ impl ArmEnv {
             self.summary.scene_ok = scene.ok;
             self.summary.scene_draws = scene.draws;
         }
+        self.robot.fk_unchecked(&self.q, &mut self.poses);
+        self.start_ee = self.poses[self.ee_link].translation.vector;
         let n = self.motions.len();
         self.spheres.resize(n, Sphere::new(Point3::origin(), 0.0));
         self.dists.resize(n, 0.0);
