@@ -46,32 +46,28 @@ impl ArmEnv {
                 .iter()
                 .map(|(r, m)| (*r, m.predicted_from(t_s)))
                 .collect(),
-            Prediction::ConstantVelocityInBox | Prediction::ConstantVelocityToWay => self
-                .motions
-                .iter()
-                .map(|(r, m)| {
-                    let p = match &self.config.family {
-                        Some(f)
-                            if self.config.guidance.prediction
-                                == Prediction::ConstantVelocityToWay =>
-                        {
-                            let way = [Point3::from(self.start_ee), Point3::from(self.target)];
-                            // within the jitter in every coordinate: within sqrt(3) of it
-                            let reach = f.crossing_jitter_m * 3f64.sqrt();
-                            m.predicted_to_way_from(
-                                t_s,
-                                &f.sphere_min_m,
-                                &f.sphere_max_m,
-                                way,
-                                reach,
-                            )
-                        }
-                        Some(f) => m.predicted_in_box_from(t_s, &f.sphere_min_m, &f.sphere_max_m),
-                        None => m.predicted_from(t_s),
-                    };
-                    (*r, p)
-                })
-                .collect(),
+            Prediction::ConstantVelocityInBox | Prediction::ConstantVelocityToWay => {
+                let Some(f) = &self.config.family else {
+                    let cv = |(r, m): &(f64, SphereMotion)| (*r, m.predicted_from(t_s));
+                    return self.motions.iter().map(cv).collect();
+                };
+                let (lo, hi) = (&f.sphere_min_m, &f.sphere_max_m);
+                let way = [Point3::from(self.start_ee), Point3::from(self.target)];
+                // within the jitter in every coordinate: within sqrt(3) of it
+                let reach_m = f.crossing_jitter_m * 3f64.sqrt();
+                let to_way = self.config.guidance.prediction == Prediction::ConstantVelocityToWay;
+                self.motions
+                    .iter()
+                    .map(|(r, m)| {
+                        let p = if to_way {
+                            m.predicted_to_way_from(t_s, lo, hi, way, reach_m)
+                        } else {
+                            m.predicted_in_box_from(t_s, lo, hi)
+                        };
+                        (*r, p)
+                    })
+                    .collect()
+            }
         }
     }
 

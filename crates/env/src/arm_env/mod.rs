@@ -498,7 +498,8 @@ impl ArmEnv {
             self.summary.scene_draws = scene.draws;
         }
         self.robot.fk_unchecked(&self.q, &mut self.poses);
-        self.start_ee = self.poses[self.ee_link].translation.vector;
+        self.ee = self.poses[self.ee_link].translation.vector;
+        self.start_ee = self.ee;
         let n = self.motions.len();
         self.spheres.resize(n, Sphere::new(Point3::origin(), 0.0));
         self.dists.resize(n, 0.0);
@@ -514,8 +515,6 @@ impl ArmEnv {
                 Err(_) => self.summary.plan_ok = false,
             }
         }
-        self.robot.fk_unchecked(&self.q, &mut self.poses);
-        self.ee = self.poses[self.ee_link].translation.vector;
         self.set_waypoints();
         self.advance_waypoint();
         self.potential = position_reward(
