@@ -205,6 +205,11 @@ pub enum Prediction {
     /// a sphere heading across the way most often turns. A prior on the family's motion that a
     /// learner could acquire from experience, written by hand; not for the paper's scene.
     ConstantVelocityToWay,
+    /// `ConstantVelocityInBox`, held instead where a learned model of the family's motion
+    /// (`guidance.motion_model`, a [`MotionModel`](crate::MotionModel) trained on the family's
+    /// simulated spheres) puts the sphere's next turn, at its quantile `guidance.motion_quantile`:
+    /// the present, and the statistics of the family's turns learned from experience.
+    Learned,
     /// A family's whole future as the simulator drew it at reset, every turn to come:
     /// knowledge no robot has. For an upper reference of what planning could reach on a
     /// family (the `oracle_spacetime` baseline), not for a controller to be compared with.
@@ -341,6 +346,13 @@ pub struct GuidanceConfig {
     /// the spheres as the planners know them (the collision margin over `replan_lookahead_s`)
     /// and its goal stays free, instead of drawing a new random path each period. Default false.
     pub replan_keep_valid: bool,
+    /// `prediction = "learned"`: the [`MotionModel`](crate::MotionModel) file (JSON), a path
+    /// relative to the working directory. Default none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub motion_model: Option<PathBuf>,
+    /// `prediction = "learned"`: which of the model's quantiles of the turn to hold the
+    /// prediction at, one of the model's own, in `(0, 1)`. Default 0.5 (the median).
+    pub motion_quantile: f64,
 }
 
 impl GuidanceConfig {
@@ -390,6 +402,8 @@ impl Default for GuidanceConfig {
             prediction: Prediction::Known,
             replan_period_s: 0.0,
             replan_keep_valid: false,
+            motion_model: None,
+            motion_quantile: 0.5,
             replan_max: 4,
             residual_reference: ReferenceKind::Rrt,
             residual_scale: 0.5,
@@ -927,6 +941,18 @@ impl ArmEnvConfig {
             g.replan_period_s,
             Range::closed(0.0, HOUR_S),
         )?;
+        check(
+            "guidance.motion_quantile",
+            g.motion_quantile,
+            Range::open(0.0, 1.0),
+        )?;
+        if g.prediction == Prediction::Learned && g.motion_model.is_none() {
+            return Err(invalid(
+                "guidance.motion_model",
+                "prediction = \"learned\" needs a model file (`veer motion-model` trains one)"
+                    .into(),
+            ));
+        }
         if let Some(n) = self.observation_slots {
             count("observation_slots", n as u64, 1, MAX_OBSTACLES as u64)?;
         }
@@ -1088,6 +1114,16 @@ impl Range {
             lo_open: true,
             hi,
             hi_open: false,
+        }
+    }
+
+    /// `(lo, hi)`.
+    const fn open(lo: f64, hi: f64) -> Range {
+        Range {
+            lo,
+            lo_open: true,
+            hi,
+            hi_open: true,
         }
     }
 

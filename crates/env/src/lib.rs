@@ -24,6 +24,7 @@ mod config;
 mod error;
 pub mod export;
 mod guidance;
+pub mod motion_model;
 mod policy;
 mod reward;
 mod safety;
@@ -39,6 +40,7 @@ pub use config::{
 };
 pub use error::{EnvError, Result};
 pub use guidance::Reference;
+pub use motion_model::MotionModel;
 pub use policy::ScriptedPolicy;
 pub use reward::{
     RewardTerms, direction_reward, obstacle_reward, position_reward, posture_reward,

@@ -183,15 +183,33 @@ impl SphereMotion {
         way: [Point3<f64>; 2],
         reach_m: f64,
     ) -> SphereMotion {
+        self.predicted_held_from(t_s, lo, hi, |p, wall| {
+            let (u, _, gap_m) = segment_segment_closest(p, wall, &way[0], &way[1]);
+            if gap_m > reach_m { 1.0 } else { u }
+        })
+    }
+
+    /// [`predicted_in_box_from`](Self::predicted_in_box_from), held instead at the fraction
+    /// `fraction(p, wall)` (clamped to `[0, 1]`) of its run from where it is now, `p`, to the
+    /// box's wall, `wall`: where a prior or a learned model says it turns.
+    pub fn predicted_held_from(
+        &self,
+        t_s: f64,
+        lo: &[f64; 3],
+        hi: &[f64; 3],
+        fraction: impl FnOnce(&Point3<f64>, &Point3<f64>) -> f64,
+    ) -> SphereMotion {
         let boxed = self.predicted_in_box_from(t_s, lo, hi);
         let SphereMotion::Waypoints(w) = &boxed else {
             return boxed;
         };
         let (p, wall) = (w.points_m[0], w.points_m[1]);
-        let (u, _, gap_m) = segment_segment_closest(&p, &wall, &way[0], &way[1]);
-        if gap_m > reach_m {
+        let u = fraction(&p, &wall);
+        if u.is_nan() || u >= 1.0 {
+            // at the wall (or no answer): the run to the wall itself
             return boxed;
         }
+        let u = u.max(0.0);
         let t_end = w.times_s[0] + u * (w.times_s[1] - w.times_s[0]);
         SphereMotion::Waypoints(Waypoints {
             times_s: vec![w.times_s[0], t_end],
@@ -231,6 +249,8 @@ impl ObstacleMotion for SphereMotion {
 pub struct DrawnScene {
     /// The start configuration, rad.
     pub start_q_rad: Vec<f64>,
+    /// The end effector at the start, m (one end of the way the spheres' waypoints gather near).
+    pub start_ee_m: Point3<f64>,
     /// The target, m.
     pub target_m: Point3<f64>,
     /// Each sphere's radius and motion.
@@ -330,6 +350,7 @@ impl SceneFamily {
             }
             let scene = DrawnScene {
                 start_q_rad: start,
+                start_ee_m: ee,
                 target_m: target,
                 spheres,
                 draws,
@@ -342,6 +363,7 @@ impl SceneFamily {
         }
         let mut scene = last.unwrap_or_else(|| DrawnScene {
             start_q_rad: cx.start_q_rad.to_vec(),
+            start_ee_m: Point3::origin(),
             target_m: Point3::from(self.target_min_m),
             spheres: Vec::new(),
             draws,

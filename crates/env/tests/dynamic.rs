@@ -496,3 +496,54 @@ fn the_in_box_prediction_ends_at_the_wall_beyond_which_no_run_goes() {
     }
     assert!(turns_seen > 100, "{turns_seen}");
 }
+
+#[test]
+fn the_turn_samples_say_where_each_sphere_turns_next() {
+    let mut env = dynamic(GuidanceMode::None);
+    let mut seen = 0;
+    for seed in 0..10u64 {
+        let scene = env.draw_scene(seed).unwrap();
+        env.reset_episode(Some(seed)).unwrap();
+        // the scene of the episode of that seed
+        assert_eq!(scene.target_m.coords, env.target_m());
+        assert_eq!(scene.spheres.as_slice(), env.obstacles());
+        assert!((scene.start_ee_m.coords - env.ee_m()).norm() < 1e-12);
+        let samples = veer_env::motion_model::turn_samples(&env, seed..seed + 1, 8).unwrap();
+        assert!(!samples.is_empty());
+        for s in samples {
+            let f = &s.features;
+            assert!((0.0..=1.0).contains(&s.fraction));
+            // where the sample says the sphere turns: on its heading, that fraction to the wall
+            let p = Point3::new(f[0], f[1], f[2]);
+            let turn =
+                p + veer_kinematics::nalgebra::Vector3::new(f[3], f[4], f[5]) * f[12] * s.fraction;
+            // is a waypoint of one of the scene's spheres
+            let nearest = scene
+                .spheres
+                .iter()
+                .flat_map(|(_, m)| match m {
+                    SphereMotion::Waypoints(w) => w.points_m.clone(),
+                    _ => Vec::new(),
+                })
+                .map(|q| (q - turn).norm())
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                nearest < 1e-9,
+                "seed {seed}: {turn} is {nearest} m from every waypoint"
+            );
+            // the way's ends are the start's end effector and the target
+            assert_eq!(
+                [f[6], f[7], f[8]],
+                [scene.start_ee_m.x, scene.start_ee_m.y, scene.start_ee_m.z]
+            );
+            assert_eq!(
+                [f[9], f[10], f[11]],
+                [scene.target_m.x, scene.target_m.y, scene.target_m.z]
+            );
+            seen += 1;
+        }
+    }
+    assert!(seen > 100, "{seen}");
+    let paper = ArmEnv::paper();
+    assert!(veer_env::motion_model::turn_samples(&paper, 0..1, 1).is_err());
+}

@@ -26,6 +26,7 @@ pub mod evaluation;
 pub mod export;
 pub mod json_f64;
 pub mod logs;
+pub mod motion;
 pub mod plots;
 pub mod replay;
 pub mod report;

@@ -37,7 +37,8 @@ impl ArmEnv {
     /// The spheres' motion as the planners know it at `t_s` (`guidance.prediction`): their
     /// motion itself, or each going on at its current velocity (to the sphere box's wall with
     /// `ConstantVelocityInBox`, or to where it meets the way to the target with
-    /// `ConstantVelocityToWay`).
+    /// `ConstantVelocityToWay`, or to where the learned motion model puts its turn with
+    /// `Learned`).
     pub(super) fn knowledge(&self, t_s: f64) -> Vec<(f64, SphereMotion)> {
         match self.config.guidance.prediction {
             Prediction::Known | Prediction::Oracle => self.motions.clone(),
@@ -46,7 +47,9 @@ impl ArmEnv {
                 .iter()
                 .map(|(r, m)| (*r, m.predicted_from(t_s)))
                 .collect(),
-            Prediction::ConstantVelocityInBox | Prediction::ConstantVelocityToWay => {
+            Prediction::ConstantVelocityInBox
+            | Prediction::ConstantVelocityToWay
+            | Prediction::Learned => {
                 let Some(f) = &self.config.family else {
                     let cv = |(r, m): &(f64, SphereMotion)| (*r, m.predicted_from(t_s));
                     return self.motions.iter().map(cv).collect();
@@ -55,14 +58,24 @@ impl ArmEnv {
                 let way = [Point3::from(self.start_ee), Point3::from(self.target)];
                 // within the jitter in every coordinate: within sqrt(3) of it
                 let reach_m = f.crossing_jitter_m * 3f64.sqrt();
-                let to_way = self.config.guidance.prediction == Prediction::ConstantVelocityToWay;
+                let learned = self.motion_model.as_deref().and_then(|model| {
+                    let index = model
+                        .quantile_index(self.config.guidance.motion_quantile)
+                        .ok()?;
+                    Some((model, index))
+                });
+                let prediction = self.config.guidance.prediction;
                 self.motions
                     .iter()
                     .map(|(r, m)| {
-                        let p = if to_way {
-                            m.predicted_to_way_from(t_s, lo, hi, way, reach_m)
-                        } else {
-                            m.predicted_in_box_from(t_s, lo, hi)
+                        let p = match (prediction, learned) {
+                            (Prediction::ConstantVelocityToWay, _) => {
+                                m.predicted_to_way_from(t_s, lo, hi, way, reach_m)
+                            }
+                            (Prediction::Learned, Some((model, index))) => {
+                                model.predict(m, t_s, lo, hi, &way, index)
+                            }
+                            _ => m.predicted_in_box_from(t_s, lo, hi),
                         };
                         (*r, p)
                     })

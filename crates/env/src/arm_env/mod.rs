@@ -14,13 +14,16 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 use veer_collision::{BackAndForth, ModelOptions, ObstacleMotion, RobotCollisionModel, Sphere};
 
+use crate::motion_model::MotionModel;
 use crate::safety::SafetyKind;
-use crate::scene::{SceneContext, SphereMotion};
+use crate::scene::{DrawnScene, SceneContext, SphereMotion};
 use veer_kinematics::Robot;
 use veer_rl::{BoxSpace, Environment, InfoMap, Step};
 use veer_rrt::JointSpace;
 
-use crate::config::{ArmEnvConfig, GuidanceMode, ObservationMode, PositionShaping, RobotSource};
+use crate::config::{
+    ArmEnvConfig, GuidanceMode, ObservationMode, PositionShaping, Prediction, RobotSource,
+};
 use crate::error::{EnvError, Result};
 use crate::guidance::Reference;
 use crate::reward::{
@@ -128,6 +131,8 @@ pub struct ArmEnv {
     target: Vector3<f64>,
     obs_space: BoxSpace,
     act_space: BoxSpace,
+    /// The learned motion model of `prediction = "learned"`, read at construction.
+    motion_model: Option<std::sync::Arc<MotionModel>>,
     // Episode state.
     motions: Vec<(f64, SphereMotion)>,
     /// The step of the last plan (periodic re-planning).
@@ -292,7 +297,16 @@ impl ArmEnv {
             reason: e.to_string(),
         })?;
         let target = Vector3::from(config.target_m);
+        let motion_model = match (&config.guidance.motion_model, config.guidance.prediction) {
+            (Some(path), Prediction::Learned) => {
+                let m = MotionModel::load(path)?;
+                m.quantile_index(config.guidance.motion_quantile)?;
+                Some(std::sync::Arc::new(m))
+            }
+            _ => None,
+        };
         Ok(ArmEnv {
+            motion_model,
             q: config.start_q_rad.clone(),
             motions: Vec::new(),
             planned_k: 0,
@@ -435,6 +449,26 @@ impl ArmEnv {
             .collect()
     }
 
+    /// The scene a family draws for the episode of `seed` (what `reset_episode(Some(seed))`
+    /// starts), without planning or changing the env; `None` without a family.
+    pub fn draw_scene(&self, seed: u64) -> Option<DrawnScene> {
+        let family = self.config.family.as_ref()?;
+        let ik = veer_kinematics::IkConfig {
+            tolerance_m: family.target_tolerance_m,
+            ..self.config.guidance.ik.clone()
+        };
+        let cx = SceneContext {
+            robot: &self.robot,
+            model: &self.model,
+            ee_link: self.ee_link,
+            ik: &ik,
+            start_q_rad: &self.config.start_q_rad,
+            horizon_s: self.config.max_steps as f64 * self.config.dt_s,
+            margin_m: self.config.collision_margin_m,
+        };
+        Some(family.draw(&cx, &mut stream(seed, STREAM_SCENE)))
+    }
+
     /// Starts an episode. `Some(seed)` reseeds every random stream (obstacle phase or a
     /// family's scene, eq. 3 noise, eq. 10 noise, planner); `None` draws the next seed from the
     /// current streams.
@@ -476,21 +510,7 @@ impl ArmEnv {
             scene_ok: true,
             ..EpisodeSummary::default()
         };
-        if let Some(family) = &self.config.family {
-            let ik = veer_kinematics::IkConfig {
-                tolerance_m: family.target_tolerance_m,
-                ..self.config.guidance.ik.clone()
-            };
-            let cx = SceneContext {
-                robot: &self.robot,
-                model: &self.model,
-                ee_link: self.ee_link,
-                ik: &ik,
-                start_q_rad: &self.config.start_q_rad,
-                horizon_s: self.config.max_steps as f64 * self.config.dt_s,
-                margin_m: self.config.collision_margin_m,
-            };
-            let scene = family.draw(&cx, &mut stream(seed, STREAM_SCENE));
+        if let Some(scene) = self.draw_scene(seed) {
             self.q.copy_from_slice(&scene.start_q_rad);
             self.target = scene.target_m.coords;
             self.motions = scene.spheres;

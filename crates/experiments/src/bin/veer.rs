@@ -231,6 +231,32 @@ enum Command {
         #[arg(long, default_value_t = 1.0)]
         speed: f64,
     },
+    /// Fit a family's learned motion model (where a sphere seen now turns next) on its simulated
+    /// spheres, for `guidance.prediction = "learned"`; writes model.json and report.json.
+    #[command(name = "motion-model", allow_negative_numbers = true)]
+    MotionModel {
+        /// The family: a preset (dynamic) or a scenario file.
+        #[arg(long, default_value = "dynamic")]
+        scenario: String,
+        /// Training scenes (episode seeds from --first-seed).
+        #[arg(long, default_value_t = 4000)]
+        scenes: u64,
+        /// Validation scenes, the seeds after the training ones.
+        #[arg(long, default_value_t = 500)]
+        validation_scenes: u64,
+        /// The first training scene's episode seed.
+        #[arg(long, default_value_t = 3_000_000)]
+        first_seed: u64,
+        /// Adam steps.
+        #[arg(long, default_value_t = 20000)]
+        steps: usize,
+        /// Seed of the weights and minibatches.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Write plots and report.md from a run folder or a folder of runs (finished or interrupted).
     #[command(allow_negative_numbers = true)]
     Report {
@@ -584,6 +610,27 @@ fn run(cli: Cli) -> Result<()> {
                 r.duration_cs as f64 / 100.0,
                 r.bytes
             );
+        }
+        Command::MotionModel {
+            scenario,
+            scenes,
+            validation_scenes,
+            first_seed,
+            steps,
+            seed,
+            out,
+        } => {
+            let config = veer_experiments::motion::MotionFitConfig {
+                scenes,
+                validation_scenes,
+                first_seed,
+                steps,
+                seed,
+                ..Default::default()
+            };
+            let report = veer_experiments::motion::fit_motion_model_to(&scenario, &config, &out)?;
+            out!("{}", serde_json::to_string_pretty(&report)?);
+            out!("{}", out.join("model.json").display());
         }
         Command::Report { dir } => {
             let r =
