@@ -290,7 +290,9 @@ impl MotionModel {
         index: usize,
     ) -> SphereMotion {
         motion.predicted_held_from(t_s, lo, hi, |p, wall| {
-            self.fraction(&turn_features(p, wall, way), index)
+            // a turn at the wall is the run to the wall itself
+            let f = self.fraction(&turn_features(p, wall, way), index);
+            (f < 1.0).then_some(f)
         })
     }
 }

@@ -185,31 +185,30 @@ impl SphereMotion {
     ) -> SphereMotion {
         self.predicted_held_from(t_s, lo, hi, |p, wall| {
             let (u, _, gap_m) = segment_segment_closest(p, wall, &way[0], &way[1]);
-            if gap_m > reach_m { 1.0 } else { u }
+            (gap_m <= reach_m).then_some(u)
         })
     }
 
     /// [`predicted_in_box_from`](Self::predicted_in_box_from), held instead at the fraction
     /// `fraction(p, wall)` (clamped to `[0, 1]`) of its run from where it is now, `p`, to the
-    /// box's wall, `wall`: where a prior or a learned model says it turns.
+    /// box's wall, `wall`: where a prior or a learned model says it turns (`None`, or not a
+    /// number: the run to the wall itself).
     pub fn predicted_held_from(
         &self,
         t_s: f64,
         lo: &[f64; 3],
         hi: &[f64; 3],
-        fraction: impl FnOnce(&Point3<f64>, &Point3<f64>) -> f64,
+        fraction: impl FnOnce(&Point3<f64>, &Point3<f64>) -> Option<f64>,
     ) -> SphereMotion {
         let boxed = self.predicted_in_box_from(t_s, lo, hi);
         let SphereMotion::Waypoints(w) = &boxed else {
             return boxed;
         };
         let (p, wall) = (w.points_m[0], w.points_m[1]);
-        let u = fraction(&p, &wall);
-        if u.is_nan() || u >= 1.0 {
-            // at the wall (or no answer): the run to the wall itself
+        let Some(u) = fraction(&p, &wall).filter(|u| !u.is_nan()) else {
             return boxed;
-        }
-        let u = u.max(0.0);
+        };
+        let u = u.clamp(0.0, 1.0);
         let t_end = w.times_s[0] + u * (w.times_s[1] - w.times_s[0]);
         SphereMotion::Waypoints(Waypoints {
             times_s: vec![w.times_s[0], t_end],
