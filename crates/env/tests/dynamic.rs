@@ -547,3 +547,57 @@ fn the_turn_samples_say_where_each_sphere_turns_next() {
     let paper = ArmEnv::paper();
     assert!(veer_env::motion_model::turn_samples(&paper, 0..1, 1).is_err());
 }
+
+#[test]
+fn a_learned_prediction_needs_a_readable_model_with_its_quantile() {
+    let learned = |path: Option<std::path::PathBuf>, quantile: f64| {
+        let mut c = ArmEnvConfig::dynamic().with_guidance(GuidanceMode::SpaceTime);
+        c.guidance.prediction = Prediction::Learned;
+        c.guidance.motion_model = path;
+        c.guidance.motion_quantile = quantile;
+        ArmEnv::new(c)
+    };
+    let field = |r: Result<ArmEnv, EnvError>| match r {
+        Err(EnvError::InvalidConfig { field, .. }) => field,
+        Err(e) => panic!("{e}"),
+        Ok(_) => panic!("accepted"),
+    };
+    assert_eq!(field(learned(None, 0.5)), "guidance.motion_model");
+    let dir = std::env::temp_dir().join(format!("veer_learned_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("model.json");
+    assert_eq!(
+        field(learned(Some(path.clone()), 0.5)),
+        "guidance.motion_model"
+    );
+    std::fs::write(&path, "[1, 2").unwrap();
+    assert_eq!(
+        field(learned(Some(path.clone()), 0.5)),
+        "guidance.motion_model"
+    );
+    let n = veer_env::motion_model::TURN_FEATURES;
+    let model = veer_env::MotionModel {
+        quantiles: vec![0.5],
+        mean: vec![0.0; n],
+        std: vec![1.0; n],
+        layers: vec![veer_env::motion_model::DenseLayer {
+            in_dim: n,
+            out_dim: 1,
+            weight: vec![0.0; n],
+            bias: vec![0.0],
+        }],
+        trained_on: String::new(),
+    };
+    model.save(&path).unwrap();
+    assert_eq!(
+        field(learned(Some(path.clone()), 0.3)),
+        "guidance.motion_quantile"
+    );
+    assert_eq!(
+        field(learned(Some(path.clone()), 1.0)),
+        "guidance.motion_quantile"
+    );
+    let mut env = learned(Some(path), 0.5).unwrap();
+    env.reset_episode(Some(3)).unwrap();
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -76,7 +76,7 @@ pub struct TurnError {
 pub struct MotionFitReport {
     /// The settings.
     pub config: MotionFitConfig,
-    /// Training and validation samples.
+    /// Training samples.
     pub train_samples: usize,
     /// Validation samples.
     pub validation_samples: usize,

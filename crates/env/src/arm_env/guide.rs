@@ -58,12 +58,7 @@ impl ArmEnv {
                 let way = [Point3::from(self.start_ee), Point3::from(self.target)];
                 // within the jitter in every coordinate: within sqrt(3) of it
                 let reach_m = f.crossing_jitter_m * 3f64.sqrt();
-                let learned = self.motion_model.as_deref().and_then(|model| {
-                    let index = model
-                        .quantile_index(self.config.guidance.motion_quantile)
-                        .ok()?;
-                    Some((model, index))
-                });
+                let learned = self.motion_model.as_ref();
                 let prediction = self.config.guidance.prediction;
                 self.motions
                     .iter()
@@ -73,7 +68,7 @@ impl ArmEnv {
                                 m.predicted_to_way_from(t_s, lo, hi, way, reach_m)
                             }
                             (Prediction::Learned, Some((model, index))) => {
-                                model.predict(m, t_s, lo, hi, &way, index)
+                                model.predict(m, t_s, lo, hi, &way, *index)
                             }
                             _ => m.predicted_in_box_from(t_s, lo, hi),
                         };

@@ -131,8 +131,9 @@ pub struct ArmEnv {
     target: Vector3<f64>,
     obs_space: BoxSpace,
     act_space: BoxSpace,
-    /// The learned motion model of `prediction = "learned"`, read at construction.
-    motion_model: Option<std::sync::Arc<MotionModel>>,
+    /// The learned motion model of `prediction = "learned"`, read at construction, and the
+    /// index of `motion_quantile` among its quantiles.
+    motion_model: Option<(std::sync::Arc<MotionModel>, usize)>,
     // Episode state.
     motions: Vec<(f64, SphereMotion)>,
     /// The step of the last plan (periodic re-planning).
@@ -205,7 +206,9 @@ impl ArmEnv {
     ///   `guidance.ik.tolerance_m` when guidance plans, within `success_radius_m` otherwise
     ///   ([`EnvError::TargetUnreachable`]: without it every plan fails, or success is
     ///   impossible);
-    /// - residual guidance has at most 16 joints to track ([`EnvError::InvalidConfig`]).
+    /// - residual guidance has at most 16 joints to track ([`EnvError::InvalidConfig`]);
+    /// - `guidance.prediction = "learned"`: the model file reads as a [`MotionModel`] that has
+    ///   the quantile `guidance.motion_quantile` ([`EnvError::InvalidConfig`]).
     ///
     /// Episodes in which a random phase puts a sphere on the start collide on their first step
     /// and count as collisions; episodes whose plan fails run unguided (`plan_ok = 0`).
@@ -300,8 +303,8 @@ impl ArmEnv {
         let motion_model = match (&config.guidance.motion_model, config.guidance.prediction) {
             (Some(path), Prediction::Learned) => {
                 let m = MotionModel::load(path)?;
-                m.quantile_index(config.guidance.motion_quantile)?;
-                Some(std::sync::Arc::new(m))
+                let index = m.quantile_index(config.guidance.motion_quantile)?;
+                Some((std::sync::Arc::new(m), index))
             }
             _ => None,
         };
