@@ -170,16 +170,8 @@ pub fn fit_motion_model(
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let varmap = VarMap::new();
     let mlp = Mlp::new(&varmap, "turn", &sizes, Activation::Relu, &device, &mut rng)?;
-    let mut vars: Vec<(String, veer_rl::candle::Var)> = varmap
-        .data()
-        .lock()
-        .map_err(|_| Error::Config("VarMap lock poisoned".into()))?
-        .iter()
-        .map(|(k, v)| (k.clone(), v.clone()))
-        .collect();
-    vars.sort_by(|a, b| a.0.cmp(&b.0));
     let mut adam = Adam::new(
-        vars,
+        veer_rl::nn::sorted_vars(&varmap)?,
         AdamConfig {
             lr: config.lr,
             ..AdamConfig::default()
