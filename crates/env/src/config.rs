@@ -353,6 +353,18 @@ pub struct GuidanceConfig {
     /// `prediction = "learned"`: which of the model's quantiles of the turn to hold the
     /// prediction at, one of the model's own, in `(0, 1)`. Default 0.5 (the median).
     pub motion_quantile: f64,
+    /// Re-plans of a family's scene: 0 aims every plan at the target itself, with a goal
+    /// configuration free of the spheres where they are. Above 0, the goal is sought free of
+    /// them both where they are and where the planners predict them at the plan's horizon
+    /// (`spacetime_horizon_s` ahead), at the target or, when none is, at points up to this far
+    /// from it (in m, below `success_radius_m`, so arriving there is a success). Default 0.
+    pub goal_radius_m: f64,
+    /// Space-time re-plans: when a re-plan to the target fails, plan instead to a staging goal
+    /// up to this far from the target (m; 0: none, the old reference is kept), free of the
+    /// spheres where they are and where they are predicted to rest (sought as `goal_radius_m`
+    /// seeks one), and wait there; the next re-plan aims at the target again. In `[0, 10]`.
+    /// Default 0.
+    pub staging_radius_m: f64,
 }
 
 impl GuidanceConfig {
@@ -404,6 +416,8 @@ impl Default for GuidanceConfig {
             replan_keep_valid: false,
             motion_model: None,
             motion_quantile: 0.5,
+            goal_radius_m: 0.0,
+            staging_radius_m: 0.0,
             replan_max: 4,
             residual_reference: ReferenceKind::Rrt,
             residual_scale: 0.5,
@@ -945,6 +959,17 @@ impl ArmEnvConfig {
             "guidance.motion_quantile",
             g.motion_quantile,
             Range::open(0.0, 1.0),
+        )?;
+        check(
+            "guidance.staging_radius_m",
+            g.staging_radius_m,
+            Range::closed(0.0, SCENE_M),
+        )?;
+        // arriving at the goal is a success: below the success radius
+        check(
+            "guidance.goal_radius_m",
+            g.goal_radius_m,
+            Range::half_open(0.0, self.success_radius_m),
         )?;
         if g.prediction == Prediction::Learned && g.motion_model.is_none() {
             return Err(invalid(

@@ -601,3 +601,80 @@ fn a_learned_prediction_needs_a_readable_model_with_its_quantile() {
     env.reset_episode(Some(3)).unwrap();
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// With a goal region, every goal the re-plans aim at has its end effector within the radius
+/// of the target (so arriving is a success); with staging, a failed re-plan is replaced by a
+/// plan from the arm to a goal within the staging radius, clear of the spheres where they are
+/// (checked by forward kinematics and the full collision query).
+#[test]
+fn goals_stay_within_their_radii_and_a_failed_re_plan_stages_near_the_target() {
+    let mut c = ArmEnvConfig::dynamic().with_guidance(GuidanceMode::SpaceTime);
+    c.guidance.prediction = Prediction::ConstantVelocityInBox;
+    c.guidance.goal_radius_m = 0.07;
+    c.guidance.staging_radius_m = 0.2;
+    let threshold = c.collision_margin_m + c.guidance.clearance_m;
+    let tolerance = c.guidance.ik.tolerance_m + 1e-9;
+    let mut env = ArmEnv::new(c).unwrap();
+    let robot = env.robot().clone();
+    let mut poses = vec![veer_kinematics::nalgebra::Isometry3::identity(); robot.num_links()];
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let mut a = [0.0f32; 7];
+    let (mut goals, mut staged, mut offset) = (0, 0, 0);
+    for seed in 0..3u64 {
+        env.reset_episode(Some(seed)).unwrap();
+        loop {
+            let before = env.reference().cloned();
+            let failures = env.summary().replan_failures;
+            ScriptedPolicy::Reference
+                .act(&mut env, &mut rng, &mut a)
+                .unwrap();
+            let (_, term, trunc) = env.step_in_place(&a).unwrap();
+            if term || trunc {
+                break;
+            }
+            let target = env.target_m();
+            if let Some(g) = env.goal_q() {
+                robot.fk(g, &mut poses).unwrap();
+                let d = (poses[env.ee_link()].translation.vector - target).norm();
+                assert!(d <= 0.07 + tolerance, "seed {seed}: goal {d} m away");
+                goals += 1;
+                offset += usize::from(d > 1e-3);
+            }
+            let Some(r) = env.reference() else {
+                continue;
+            };
+            if env.summary().replan_failures > failures && before.as_ref() != Some(r) {
+                staged += 1;
+                let k = env.step_index();
+                assert!(
+                    r.q_at(k)
+                        .iter()
+                        .zip(env.q())
+                        .all(|(x, y)| (x - y).abs() < 1e-9)
+                );
+                let end = r.q_at(r.end_step());
+                robot.fk(end, &mut poses).unwrap();
+                let d = (poses[env.ee_link()].translation.vector - target).norm();
+                assert!(d <= 0.2 + tolerance, "seed {seed}: staged {d} m away");
+                let spheres: Vec<_> = env
+                    .obstacles()
+                    .iter()
+                    .map(|(radius, m)| {
+                        veer_collision::Sphere::new(m.position_at(env.time_s()), *radius)
+                    })
+                    .collect();
+                let clear = env
+                    .collision_model()
+                    .min_signed_distance_unchecked(&poses, &spheres);
+                assert!(
+                    clear > threshold - 1e-9,
+                    "seed {seed}: staged {clear} m clear"
+                );
+            }
+        }
+    }
+    assert!(
+        goals > 100 && staged > 0 && offset > 0,
+        "{goals} {staged} {offset}"
+    );
+}

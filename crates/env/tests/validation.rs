@@ -106,6 +106,12 @@ fn float_fields() -> Vec<(&'static str, Set)> {
         ("guidance.tracking_gain_per_s", |c, v| {
             c.guidance.tracking_gain_per_s = v
         }),
+        ("guidance.goal_radius_m", |c, v| {
+            c.guidance.goal_radius_m = v
+        }),
+        ("guidance.staging_radius_m", |c, v| {
+            c.guidance.staging_radius_m = v
+        }),
     ]
 }
 
@@ -271,6 +277,22 @@ fn out_of_range_values_name_the_field() {
             "guidance.tracking_gain_per_s",
             |c, v| c.guidance.tracking_gain_per_s = v,
             -4.0,
+        ),
+        (
+            "guidance.goal_radius_m",
+            |c, v| c.guidance.goal_radius_m = v,
+            -0.01,
+        ),
+        (
+            "guidance.staging_radius_m",
+            |c, v| c.guidance.staging_radius_m = v,
+            -0.2,
+        ),
+        // arriving at the goal must be a success: the radius stays below the success radius
+        (
+            "guidance.goal_radius_m",
+            |c, v| c.guidance.goal_radius_m = v,
+            0.1,
         ),
     ];
     for (field, set, v) in cases {

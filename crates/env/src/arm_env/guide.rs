@@ -3,6 +3,7 @@
 
 use nalgebra::{Point3, Vector3};
 use veer_collision::{ObstacleMotion, Sphere};
+use veer_rrt::Trajectory;
 
 use super::ArmEnv;
 use crate::config::{GuidanceMode, PlanObstacles, Prediction, ReferenceKind, ReferenceTarget};
@@ -96,6 +97,28 @@ impl ArmEnv {
             .collect()
     }
 
+    /// The spheres where the planners predict them at the horizon of a plan made at `t_s`
+    /// (`guidance.spacetime_horizon_s` ahead): where a held prediction comes to rest.
+    fn rest(&self, t_s: f64) -> Vec<Sphere> {
+        let t = t_s + self.config.guidance.spacetime_horizon_s;
+        self.knowledge(t_s)
+            .iter()
+            .map(|(r, m)| Sphere::new(m.position_at(t), *r))
+            .collect()
+    }
+
+    /// `trajectory` sampled at the control period over the episode, as a reference.
+    fn sampled(&self, trajectory: &Trajectory) -> Result<Reference> {
+        Reference::sample(
+            trajectory,
+            &self.space,
+            &self.robot,
+            self.ee_link,
+            self.config.dt_s,
+            self.config.max_steps,
+        )
+    }
+
     /// Computes (and keeps) a collision-free IK goal configuration for the target, against the
     /// obstacles' swept segments when possible, else their positions now; for spheres whose
     /// future is unknown, a goal they cover now is taken when no other is found.
@@ -113,6 +136,13 @@ impl ArmEnv {
                 .or_else(|_| {
                     planning.goal_configuration(&self.target, &self.q, &[&snap], &mut rng)
                 })?
+        } else if self.config.guidance.goal_radius_m > 0.0 {
+            let rest = self.rest(self.time_s());
+            let radius = self.config.guidance.goal_radius_m;
+            planning
+                .goal_configuration_near(&self.target, radius, &self.q, &[&snap, &rest], &mut rng)
+                .or_else(|_| planning.goal_configuration(&self.target, &self.q, &[&snap], &mut rng))
+                .or_else(|_| planning.goal_configuration(&self.target, &self.q, &[], &mut rng))?
         } else {
             // a family's spheres move on: a goal they cover now may be free later
             planning
@@ -142,14 +172,7 @@ impl ArmEnv {
                 planning.plan_spacetime(&self.q, 0.0, &goal, &self.knowledge(0.0), &mut rng)?
             }
         };
-        let reference = Reference::sample(
-            &trajectory,
-            &self.space,
-            &self.robot,
-            self.ee_link,
-            self.config.dt_s,
-            self.config.max_steps,
-        )?;
+        let reference = self.sampled(&trajectory)?;
         self.rng_plan = rng;
         Ok(reference)
     }
@@ -240,15 +263,7 @@ impl ArmEnv {
             .planning()
             .plan_spacetime(&self.q, self.time_s(), goal, &self.motions, &mut rng)
             .ok()?;
-        Reference::sample(
-            &traj,
-            &self.space,
-            &self.robot,
-            self.ee_link,
-            self.config.dt_s,
-            self.config.max_steps,
-        )
-        .ok()
+        self.sampled(&traj).ok()
     }
 
     /// The tracker's joint velocity, rad/s, towards the current and next steps of `r` (a
@@ -302,7 +317,6 @@ impl ArmEnv {
         {
             return;
         }
-        let dt = self.config.dt_s;
         let knowledge = self.knowledge(self.time_s());
         if !self.blocked_ahead(reference, &knowledge) {
             return;
@@ -316,16 +330,7 @@ impl ArmEnv {
         let planned = self
             .planning()
             .plan_spacetime(&self.q, t0, &goal, &knowledge, &mut rng)
-            .and_then(|traj| {
-                Reference::sample(
-                    &traj,
-                    &self.space,
-                    &self.robot,
-                    self.ee_link,
-                    dt,
-                    self.config.max_steps,
-                )
-            });
+            .and_then(|traj| self.sampled(&traj));
         self.rng_plan = rng;
         if let Ok(r) = planned {
             self.reference = Some(r);
@@ -379,25 +384,32 @@ impl ArmEnv {
         self.summary.replans += 1;
         let mut rng = self.rng_plan.clone();
         let planning = self.planning();
+        // with a goal region, the goal is kept, or sought, free of where the spheres rest too
+        let radius = self.config.guidance.goal_radius_m;
+        let rest = if radius > 0.0 {
+            self.rest(t0)
+        } else {
+            Vec::new()
+        };
         let goal = match &self.goal_q {
-            Some(g) if planning.is_valid(g, &snap) => Ok(g.clone()),
+            Some(g) if planning.is_valid(g, &snap) && planning.is_valid(g, &rest) => Ok(g.clone()),
+            _ if radius > 0.0 => planning
+                .goal_configuration_near(&self.target, radius, &self.q, &[&snap, &rest], &mut rng)
+                .or_else(|_| match &self.goal_q {
+                    Some(g) if planning.is_valid(g, &snap) => Ok(g.clone()),
+                    _ => planning.goal_configuration(&self.target, &self.q, &[&snap], &mut rng),
+                }),
             _ => planning.goal_configuration(&self.target, &self.q, &[&snap], &mut rng),
         };
+        let kind = self.config.guidance.reference_kind();
         let planned = goal.and_then(|goal| {
-            let trajectory = match self.config.guidance.reference_kind() {
+            let trajectory = match kind {
                 ReferenceKind::Rrt => planning.plan_joint(&self.q, &goal, &snap, t0, &mut rng),
                 ReferenceKind::SpaceTime => {
                     planning.plan_spacetime(&self.q, t0, &goal, &self.knowledge(t0), &mut rng)
                 }
             }?;
-            let r = Reference::sample(
-                &trajectory,
-                &self.space,
-                &self.robot,
-                self.ee_link,
-                self.config.dt_s,
-                self.config.max_steps,
-            )?;
+            let r = self.sampled(&trajectory)?;
             Ok((goal, r))
         });
         self.rng_plan = rng;
@@ -406,7 +418,32 @@ impl ArmEnv {
                 self.goal_q = Some(goal);
                 self.reference = Some(r);
             }
-            Err(_) => self.summary.replan_failures += 1,
+            Err(_) => {
+                self.summary.replan_failures += 1;
+                let stage = self.config.guidance.staging_radius_m;
+                if stage > 0.0 && kind == ReferenceKind::SpaceTime {
+                    self.stage(t0, &snap, stage);
+                }
+            }
+        }
+    }
+
+    /// `guidance.staging_radius_m`: a space-time plan from the current state to a goal up to
+    /// `radius` m from the target, free of the spheres where they are (`snap`) and where they
+    /// are predicted to rest, as the reference (the goal configuration is kept); a failed one
+    /// keeps the reference.
+    fn stage(&mut self, t0: f64, snap: &[Sphere], radius: f64) {
+        let mut rng = self.rng_plan.clone();
+        let planning = self.planning();
+        let rest = self.rest(t0);
+        let knowledge = self.knowledge(t0);
+        let planned = planning
+            .goal_configuration_near(&self.target, radius, &self.q, &[snap, &rest], &mut rng)
+            .and_then(|goal| planning.plan_spacetime(&self.q, t0, &goal, &knowledge, &mut rng))
+            .and_then(|traj| self.sampled(&traj));
+        self.rng_plan = rng;
+        if let Ok(r) = planned {
+            self.reference = Some(r);
         }
     }
 }

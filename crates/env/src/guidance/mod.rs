@@ -161,6 +161,57 @@ impl Planning<'_> {
         })
     }
 
+    /// [`goal_configuration`](Self::goal_configuration) of `target_m` or, when it has none, of
+    /// the first point up to `radius_m` from it that has one: points on 14 directions (the
+    /// axes and the cube's diagonals) at half and all of the radius, tried farthest from the
+    /// spheres of `avoid` first, the eight farthest at most.
+    pub fn goal_configuration_near(
+        &self,
+        target_m: &Vector3<f64>,
+        radius_m: f64,
+        start_q: &[f64],
+        avoid: &[&[Sphere]],
+        rng: &mut impl Rng,
+    ) -> Result<Vec<f64>> {
+        let exact = self.goal_configuration(target_m, start_q, avoid, rng);
+        if exact.is_ok() || radius_m <= 0.0 {
+            return exact;
+        }
+        let clearance = |p: &Vector3<f64>| {
+            avoid
+                .iter()
+                .flat_map(|s| s.iter())
+                .map(|s| (p - s.center_m.coords).norm() - s.radius_m)
+                .fold(f64::INFINITY, f64::min)
+        };
+        let mut points: Vec<(f64, Vector3<f64>)> = Vec::with_capacity(28);
+        for ring in [0.5 * radius_m, radius_m] {
+            for i in 0..14 {
+                let d = if i < 6 {
+                    let mut d = Vector3::zeros();
+                    d[i / 2] = if i % 2 == 0 { 1.0 } else { -1.0 };
+                    d
+                } else {
+                    let b = i - 6;
+                    let sign = |bit: usize| if b & bit == 0 { 1.0 } else { -1.0 };
+                    Vector3::new(sign(1), sign(2), sign(4)) / 3f64.sqrt()
+                };
+                let p = target_m + d * ring;
+                points.push((clearance(&p), p));
+            }
+        }
+        // farthest first; the stable sort keeps the listed order among ties
+        points.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let mut last = exact;
+        for (_, p) in points.iter().take(8) {
+            last = self.goal_configuration(p, start_q, avoid, rng);
+            if last.is_ok() {
+                return last;
+            }
+        }
+        last
+    }
+
     /// RRT-Connect in joint space against static `spheres`, shortcut, time-parameterised from `t0_s`.
     pub fn plan_joint(
         &self,
@@ -376,5 +427,42 @@ mod tests {
                 checker.queries
             );
         }
+    }
+
+    /// With the target covered by a sphere, its own goal configuration fails and a goal
+    /// region's search finds one whose end effector is within the radius of the target and
+    /// whose arm is clear of the sphere (both checked by forward kinematics and the full
+    /// collision query).
+    #[test]
+    fn a_goal_region_finds_a_free_goal_beside_a_covered_target() {
+        let scene = Scene::paper(0.0);
+        let planning = scene.planning();
+        let target = Vector3::from(ArmEnvConfig::paper().target_m);
+        let start = vec![0.0; scene.robot.dof()];
+        let sphere = [Sphere::new(
+            Point3::from(target + Vector3::new(0.01, 0.0, 0.0)),
+            0.01,
+        )];
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        assert!(
+            planning
+                .goal_configuration(&target, &start, &[&sphere], &mut rng)
+                .is_err()
+        );
+        assert!(
+            planning
+                .goal_configuration_near(&target, 0.0, &start, &[&sphere], &mut rng)
+                .is_err()
+        );
+        let radius = 0.09;
+        let q = planning
+            .goal_configuration_near(&target, radius, &start, &[&sphere], &mut rng)
+            .unwrap();
+        let mut poses = vec![Isometry3::identity(); scene.robot.num_links()];
+        scene.robot.fk(&q, &mut poses).unwrap();
+        let ee = poses[scene.robot.last_link()].translation.vector;
+        let tolerance = scene.config.ik.tolerance_m;
+        assert!((ee - target).norm() <= radius + tolerance, "{ee:?}");
+        assert!(scene.valid(&q, &sphere));
     }
 }
