@@ -384,22 +384,33 @@ impl ArmEnv {
         self.summary.replans += 1;
         let mut rng = self.rng_plan.clone();
         let planning = self.planning();
-        // with a goal region, the goal is kept, or sought, free of where the spheres rest too
+        // the goal is kept while the spheres now leave it free; with a goal region, while where
+        // they rest does too, and else one is sought near the target before the kept one is
         let radius = self.config.guidance.goal_radius_m;
         let rest = if radius > 0.0 {
             self.rest(t0)
         } else {
             Vec::new()
         };
-        let goal = match &self.goal_q {
-            Some(g) if planning.is_valid(g, &snap) && planning.is_valid(g, &rest) => Ok(g.clone()),
-            _ if radius > 0.0 => planning
-                .goal_configuration_near(&self.target, radius, &self.q, &[&snap, &rest], &mut rng)
-                .or_else(|_| match &self.goal_q {
-                    Some(g) if planning.is_valid(g, &snap) => Ok(g.clone()),
+        let kept = self.goal_q.clone().filter(|g| planning.is_valid(g, &snap));
+        let goal = match kept {
+            Some(g) if radius == 0.0 || planning.is_valid(&g, &rest) => Ok(g),
+            kept => {
+                let near = (radius > 0.0).then(|| {
+                    let avoid: [&[Sphere]; 2] = [&snap, &rest];
+                    planning.goal_configuration_near(
+                        &self.target,
+                        radius,
+                        &self.q,
+                        &avoid,
+                        &mut rng,
+                    )
+                });
+                match (near, kept) {
+                    (Some(Ok(g)), _) | (_, Some(g)) => Ok(g),
                     _ => planning.goal_configuration(&self.target, &self.q, &[&snap], &mut rng),
-                }),
-            _ => planning.goal_configuration(&self.target, &self.q, &[&snap], &mut rng),
+                }
+            }
         };
         let kind = self.config.guidance.reference_kind();
         let planned = goal.and_then(|goal| {

@@ -107,6 +107,25 @@ pub(crate) fn swept_spheres(radius_m: f64, motion: &BackAndForth, out: &mut Vec<
     }
 }
 
+/// Where a goal region's points lie from the target: the axes and the cube's diagonals
+/// (unnormalised).
+const GOAL_DIRECTIONS: [[f64; 3]; 14] = [
+    [1.0, 0.0, 0.0],
+    [-1.0, 0.0, 0.0],
+    [0.0, 1.0, 0.0],
+    [0.0, -1.0, 0.0],
+    [0.0, 0.0, 1.0],
+    [0.0, 0.0, -1.0],
+    [1.0, 1.0, 1.0],
+    [-1.0, 1.0, 1.0],
+    [1.0, -1.0, 1.0],
+    [-1.0, -1.0, 1.0],
+    [1.0, 1.0, -1.0],
+    [-1.0, 1.0, -1.0],
+    [1.0, -1.0, -1.0],
+    [-1.0, -1.0, -1.0],
+];
+
 impl Planning<'_> {
     /// Whether the arm at `q` keeps more than the threshold from every sphere of `set`: the
     /// collision query's minimum compared with the threshold (decided by its bounds where they
@@ -186,17 +205,9 @@ impl Planning<'_> {
         };
         let mut points: Vec<(f64, Vector3<f64>)> = Vec::with_capacity(28);
         for ring in [0.5 * radius_m, radius_m] {
-            for i in 0..14 {
-                let d = if i < 6 {
-                    let mut d = Vector3::zeros();
-                    d[i / 2] = if i % 2 == 0 { 1.0 } else { -1.0 };
-                    d
-                } else {
-                    let b = i - 6;
-                    let sign = |bit: usize| if b & bit == 0 { 1.0 } else { -1.0 };
-                    Vector3::new(sign(1), sign(2), sign(4)) / 3f64.sqrt()
-                };
-                let p = target_m + d * ring;
+            for d in GOAL_DIRECTIONS {
+                let d = Vector3::from(d);
+                let p = target_m + d / d.norm() * ring;
                 points.push((clearance(&p), p));
             }
         }
