@@ -96,22 +96,24 @@ fn interrupted_and_resumed_run_equals_uninterrupted_run() {
     let demos = std::fs::read_to_string(only_run(&a).join("demos.json")).unwrap();
     assert!(demos.contains("\"episodes\": 50"), "{demos}");
 
-    // Kill the second run twice, at different points, with SIGKILL.
+    // Kill the second run twice, at different points, with SIGKILL; the second well before the
+    // end (1,500 steps), so that an unloaded machine cannot finish the run before the kill.
     let mut child = train_cmd(&config, &b).spawn().unwrap();
-    for kill_after in [500u64, 1000] {
+    for kill_after in [500u64, 750] {
         let t0 = Instant::now();
         while checkpointed_step(&b) < kill_after {
             assert!(t0.elapsed() < Duration::from_secs(300), "no checkpoint");
             std::thread::sleep(Duration::from_millis(20));
         }
         // Somewhere past the checkpoint, mid-way through logging.
-        std::thread::sleep(Duration::from_millis(150));
+        std::thread::sleep(Duration::from_millis(30));
         child.kill().unwrap();
         child.wait().unwrap();
         let run = only_run(&b);
         assert!(
             !run.join("summary.json").exists(),
-            "finished before the kill"
+            "finished before the kill after step {kill_after} (checkpoint {})",
+            checkpointed_step(&b)
         );
         child = train_cmd(&config, &b).arg("--resume").spawn().unwrap();
     }
