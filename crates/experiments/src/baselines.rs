@@ -8,7 +8,8 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 use veer_env::{
-    ArmEnv, ArmEnvConfig, GuidanceMode, Prediction, SafetyConfig, SafetyKind, ScriptedPolicy,
+    ArmEnv, ArmEnvConfig, GuidanceMode, Outcome, Prediction, SafetyConfig, SafetyKind,
+    ScriptedPolicy,
 };
 use veer_rl::checkpoint::{read_json, write_json};
 
@@ -86,6 +87,10 @@ pub struct BaselineRow {
     pub steps_over_period: usize,
     /// The control period, µs.
     pub period_us: f64,
+    /// Each episode's outcome in seed order: `s` success, `c` collision, `t` time-out (for
+    /// comparing two controllers episode by episode).
+    #[serde(default)]
+    pub outcomes: String,
 }
 
 /// The scene and policy of baseline `name` on `scene` (whose re-plan period it keeps; a scene
@@ -199,7 +204,17 @@ pub fn evaluate_baseline(
         p99_step_us: p99,
         steps_over_period: step_us.iter().filter(|&&t| t > period_us).count(),
         period_us,
+        outcomes: results.iter().map(|e| outcome_letter(e.outcome)).collect(),
     })
+}
+
+/// The letter of `outcome` in [`BaselineRow::outcomes`].
+fn outcome_letter(outcome: Outcome) -> char {
+    match outcome {
+        Outcome::Success => 's',
+        Outcome::Collision => 'c',
+        Outcome::Timeout | Outcome::Running => 't',
+    }
 }
 
 /// Evaluates every baseline on `scene` and writes them to `dir/baselines.json`.
@@ -252,6 +267,18 @@ mod tests {
         let shielded = evaluate_baseline("spacetime_cbf", &scene, 3, 2_000_000).unwrap();
         assert_eq!(shielded.stats.collision_rate, 0.0);
         assert_eq!(shielded.stats.success_rate, 1.0);
+        // the outcomes episode by episode agree with the rates
+        assert_eq!(shielded.outcomes, "sss");
+        let collided = plan.outcomes.chars().filter(|&c| c == 'c').count();
+        assert_eq!(plan.outcomes.len(), 3);
+        assert_eq!(collided as f64 / 3.0, plan.stats.collision_rate);
+        // re-planned every 0.25 s: floor(4 t) times in an episode of t seconds
+        let s = &shielded.stats;
+        assert!(
+            s.replans as f64 >= 12.0 * s.mean_time_to_target_s - 3.0,
+            "{s:?}"
+        );
+        assert!(s.replan_failures <= s.replans);
     }
 
     #[test]

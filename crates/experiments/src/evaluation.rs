@@ -78,6 +78,12 @@ pub struct EvalStats {
     /// Episodes whose drawn scene did not meet every condition (may be unsolvable).
     #[serde(default)]
     pub scenes_flagged: usize,
+    /// Re-plans over all episodes (periodic or on a blocked reference).
+    #[serde(default)]
+    pub replans: usize,
+    /// Re-plans that found no plan (each kept the reference it had).
+    #[serde(default)]
+    pub replan_failures: usize,
 }
 
 fn nan() -> f64 {
@@ -113,6 +119,10 @@ pub struct EpisodeResult {
     pub time_s: f64,
     /// Whether its drawn scene met every condition.
     pub scene_ok: bool,
+    /// Its re-plans, and those that failed (the reference was kept).
+    pub replans: usize,
+    /// Its failed re-plans.
+    pub replan_failures: usize,
 }
 
 impl EpisodeResult {
@@ -127,6 +137,8 @@ impl EpisodeResult {
             min_distance_m: s.min_distance_m,
             time_s: env.time_s(),
             scene_ok: s.scene_ok,
+            replans: s.replans,
+            replan_failures: s.replan_failures,
         }
     }
 }
@@ -170,6 +182,8 @@ impl EvalStats {
                 arrived.iter().sum::<f64>() / arrived.len() as f64
             },
             scenes_flagged: episodes.iter().filter(|e| !e.scene_ok).count(),
+            replans: episodes.iter().map(|e| e.replans).sum(),
+            replan_failures: episodes.iter().map(|e| e.replan_failures).sum(),
         }
     }
 }
