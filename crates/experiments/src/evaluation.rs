@@ -119,9 +119,9 @@ pub struct EpisodeResult {
     pub time_s: f64,
     /// Whether its drawn scene met every condition.
     pub scene_ok: bool,
-    /// Its re-plans, and those that failed (the reference was kept).
+    /// Its re-plans.
     pub replans: usize,
-    /// Its failed re-plans.
+    /// Those that found no plan (the reference was kept).
     pub replan_failures: usize,
 }
 
