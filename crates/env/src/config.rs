@@ -346,6 +346,11 @@ pub struct GuidanceConfig {
     /// the spheres as the planners know them (the collision margin over `replan_lookahead_s`)
     /// and its goal stays free, instead of drawing a new random path each period. Default false.
     pub replan_keep_valid: bool,
+    /// With `replan_period_s`: a due re-plan's new plan replaces the current reference only
+    /// when it arrives sooner, or when the current one no longer suits: its goal changed, the
+    /// arm is more than 0.05 rad from it, or it is not clear (by the planning threshold) of the
+    /// spheres as the planners know them now, from now until 0.5 s after its end. Default false.
+    pub replan_keep_earlier: bool,
     /// `prediction = "learned"`: the [`MotionModel`](crate::MotionModel) file (JSON), a path
     /// relative to the working directory. Default none.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -414,6 +419,7 @@ impl Default for GuidanceConfig {
             prediction: Prediction::Known,
             replan_period_s: 0.0,
             replan_keep_valid: false,
+            replan_keep_earlier: false,
             motion_model: None,
             motion_quantile: 0.5,
             goal_radius_m: 0.0,

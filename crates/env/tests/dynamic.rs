@@ -278,6 +278,72 @@ fn a_valid_reference_is_kept_and_a_blocked_one_re_planned() {
     assert!(kept > 10 && fresh > 10, "kept {kept}, fresh {fresh}");
 }
 
+/// Counts, over the family's first episodes tracked behind the barrier with space-time
+/// re-plans every period, the due re-plans that found a plan and kept the reference, and those
+/// that replaced it; checks that a kept reference has the arm within 0.05 rad of it and that a
+/// new one starts at the arm.
+fn kept_and_replaced(keep_earlier: bool) -> (usize, usize) {
+    let mut c = ArmEnvConfig::dynamic().with_guidance(GuidanceMode::SpaceTime);
+    c.guidance.replan_period_s = 0.25;
+    c.guidance.replan_keep_earlier = keep_earlier;
+    let mut env = ArmEnv::new(c).unwrap();
+    let policy = ScriptedPolicy::SafeReference(SafetyConfig {
+        kind: SafetyKind::Cbf,
+        ..SafetyConfig::default()
+    });
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let mut a = [0.0f32; 7];
+    let (mut kept, mut replaced) = (0, 0);
+    for seed in 0..6u64 {
+        env.reset_episode(Some(seed)).unwrap();
+        for k in 1.. {
+            let before = env.reference().cloned();
+            let (replans, failures) = (env.summary().replans, env.summary().replan_failures);
+            policy.act(&mut env, &mut rng, &mut a).unwrap();
+            let (_, term, trunc) = env.step_in_place(&a).unwrap();
+            if term || trunc {
+                break;
+            }
+            let found =
+                env.summary().replans > replans && env.summary().replan_failures == failures;
+            let (Some(r), true) = (env.reference(), found) else {
+                continue;
+            };
+            let gap = r
+                .q_at(k)
+                .iter()
+                .zip(env.q())
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            if before.as_ref() == Some(r) {
+                kept += 1;
+                assert!(gap <= 0.05, "seed {seed}, step {k}: kept {gap} rad away");
+            } else {
+                replaced += 1;
+                assert!(
+                    gap < 1e-9,
+                    "seed {seed}, step {k}: a new plan starts at the arm"
+                );
+            }
+        }
+    }
+    (kept, replaced)
+}
+
+/// `replan_keep_earlier` keeps a reference over many found plans (none is kept without it), and
+/// still takes new ones.
+#[test]
+fn a_reference_that_arrives_sooner_is_kept_over_a_new_plan() {
+    let (kept, replaced) = kept_and_replaced(false);
+    assert_eq!(kept, 0, "every found plan replaces the reference");
+    assert!(replaced > 20, "{replaced}");
+    let (kept, replaced) = kept_and_replaced(true);
+    assert!(
+        kept > 10 && replaced > 5,
+        "kept {kept}, replaced {replaced}"
+    );
+}
+
 /// (successes, collisions) of `policy` over `episodes` seeded episodes of the family.
 fn outcomes(mode: GuidanceMode, period: f64, policy: ScriptedPolicy, episodes: u64) -> (u32, u32) {
     let mut c = ArmEnvConfig::dynamic().with_guidance(mode);

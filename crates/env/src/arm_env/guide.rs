@@ -355,6 +355,36 @@ impl ArmEnv {
         })
     }
 
+    /// `guidance.replan_keep_earlier`: whether the current reference arrives no later than
+    /// `new`, the arm is within 0.05 rad of it (every joint), and it keeps the planning
+    /// threshold from the spheres as known at `t0_s`, from now until 0.5 s after its end.
+    fn keeps_sooner(&self, new: &Reference, t0_s: f64) -> bool {
+        let Some(old) = &self.reference else {
+            return false;
+        };
+        let near = old
+            .q_at(self.k)
+            .iter()
+            .zip(&self.q)
+            .all(|(r, q)| (r - q).abs() <= 0.05);
+        if old.end_step() > new.end_step() || !near {
+            return false;
+        }
+        let dt = self.config.dt_s;
+        let hold = (0.5 / dt).ceil() as usize;
+        let last = (old.end_step() + hold).min(self.config.max_steps);
+        let knowledge = self.knowledge(t0_s);
+        let planning = self.planning();
+        let mut spheres = self.spheres.clone();
+        (self.k..=last).all(|j| {
+            let t = j as f64 * dt;
+            for (s, (r, m)) in spheres.iter_mut().zip(&knowledge) {
+                *s = Sphere::new(m.position_at(t), *r);
+            }
+            planning.is_valid(old.q_at(j), &spheres)
+        })
+    }
+
     /// Periodic re-planning (`guidance.replan_period_s`): due when the last plan is that old.
     pub(super) fn replan_due(&self) -> bool {
         let g = &self.config.guidance;
@@ -426,8 +456,13 @@ impl ArmEnv {
         self.rng_plan = rng;
         match planned {
             Ok((goal, r)) => {
-                self.goal_q = Some(goal);
-                self.reference = Some(r);
+                if !(self.config.guidance.replan_keep_earlier
+                    && self.goal_q.as_ref() == Some(&goal)
+                    && self.keeps_sooner(&r, t0))
+                {
+                    self.goal_q = Some(goal);
+                    self.reference = Some(r);
+                }
             }
             Err(_) => {
                 self.summary.replan_failures += 1;
