@@ -8,7 +8,7 @@ use veer_rrt::Trajectory;
 use super::ArmEnv;
 use crate::config::{GuidanceMode, PlanObstacles, Prediction, ReferenceKind, ReferenceTarget};
 use crate::error::Result;
-use crate::guidance::{Planning, Reference, swept_spheres};
+use crate::guidance::{GOAL_HOLD_S, Planning, Reference, swept_spheres};
 use crate::scene::SphereMotion;
 
 impl ArmEnv {
@@ -346,10 +346,7 @@ impl ArmEnv {
         let mut spheres = self.spheres.clone();
         let mut poses = self.poses.clone();
         (self.k..=(self.k + steps).min(reference.end_step())).any(|j| {
-            let t = j as f64 * dt;
-            for (s, (r, m)) in spheres.iter_mut().zip(knowledge) {
-                *s = Sphere::new(m.position_at(t), *r);
-            }
+            place(knowledge, j as f64 * dt, &mut spheres);
             self.robot.fk_unchecked(reference.q_at(j), &mut poses);
             self.model.min_signed_distance_unchecked(&poses, &spheres) < threshold
         })
@@ -371,16 +368,13 @@ impl ArmEnv {
             return false;
         }
         let dt = self.config.dt_s;
-        let hold = (0.5 / dt).ceil() as usize;
+        let hold = (GOAL_HOLD_S / dt).ceil() as usize;
         let last = (old.end_step() + hold).min(self.config.max_steps);
         let knowledge = self.knowledge(t0_s);
         let planning = self.planning();
         let mut spheres = self.spheres.clone();
         (self.k..=last).all(|j| {
-            let t = j as f64 * dt;
-            for (s, (r, m)) in spheres.iter_mut().zip(&knowledge) {
-                *s = Sphere::new(m.position_at(t), *r);
-            }
+            place(&knowledge, j as f64 * dt, &mut spheres);
             planning.is_valid(old.q_at(j), &spheres)
         })
     }
@@ -491,5 +485,12 @@ impl ArmEnv {
         if let Ok(r) = planned {
             self.reference = Some(r);
         }
+    }
+}
+
+/// Sets `out` to the spheres of `knowledge` where they are at `t_s`.
+fn place(knowledge: &[(f64, SphereMotion)], t_s: f64, out: &mut [Sphere]) {
+    for (s, (r, m)) in out.iter_mut().zip(knowledge) {
+        *s = Sphere::new(m.position_at(t_s), *r);
     }
 }

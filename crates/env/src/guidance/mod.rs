@@ -19,6 +19,9 @@ use crate::config::GuidanceConfig;
 use crate::error::{EnvError, Result};
 use crate::scene::SphereMotion;
 
+/// How long a space-time plan's goal must stay clear after its arrival, s.
+pub(crate) const GOAL_HOLD_S: f64 = 0.5;
+
 /// A reference sampled at every control step: joint values and the end effector's position.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reference {
@@ -277,7 +280,7 @@ impl Planning<'_> {
             horizon_s: self.config.spacetime_horizon_s,
             resolution: self.config.edge_resolution_rad,
             time_resolution_s: 0.02,
-            goal_hold_s: 0.5,
+            goal_hold_s: GOAL_HOLD_S,
             shortcut_attempts: self.config.shortcut_attempts,
             max_iterations: self.config.planner.max_iterations,
             max_time_s: self.config.planner.max_time_s,
