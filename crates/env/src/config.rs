@@ -351,6 +351,10 @@ pub struct GuidanceConfig {
     /// arm is more than 0.05 rad from it, or it is not clear (by the planning threshold) of the
     /// spheres as the planners know them now, from now until 0.5 s after its end. Default false.
     pub replan_keep_earlier: bool,
+    /// With `replan_period_s`: plans each due re-plan draws from the same state, one after the
+    /// other on the planner's random stream; the one that arrives soonest is taken, and the
+    /// re-plan fails only when every draw does. In `[1, 16]`. Default 1.
+    pub replan_draws: usize,
     /// `prediction = "learned"`: the [`MotionModel`](crate::MotionModel) file (JSON), a path
     /// relative to the working directory. Default none.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -420,6 +424,7 @@ impl Default for GuidanceConfig {
             replan_period_s: 0.0,
             replan_keep_valid: false,
             replan_keep_earlier: false,
+            replan_draws: 1,
             motion_model: None,
             motion_quantile: 0.5,
             goal_radius_m: 0.0,
@@ -940,6 +945,7 @@ impl ArmEnvConfig {
             g.replan_lookahead_s,
             Range::closed(0.0, HOUR_S),
         )?;
+        count("guidance.replan_draws", g.replan_draws as u64, 1, 16)?;
         count(
             "guidance.replan_max",
             g.replan_max as u64,

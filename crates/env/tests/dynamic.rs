@@ -344,6 +344,43 @@ fn a_reference_that_arrives_sooner_is_kept_over_a_new_plan() {
     );
 }
 
+/// With `replan_draws`, a re-plan takes the soonest of its draws: from the same state, its
+/// first draw is the plan a single draw makes, so it finds a plan whenever one draw does,
+/// never arrives later, and sometimes sooner or where one draw finds none.
+#[test]
+fn a_re_plan_takes_the_soonest_of_its_draws() {
+    let env_with = |draws| {
+        let mut c = ArmEnvConfig::dynamic().with_guidance(GuidanceMode::SpaceTime);
+        c.guidance.replan_period_s = 0.25;
+        c.guidance.replan_draws = draws;
+        ArmEnv::new(c).unwrap()
+    };
+    let (mut one, mut four) = (env_with(1), env_with(4));
+    let period = (0.25f64 * 24.0).round() as usize;
+    let mut better = 0;
+    for seed in 0..12u64 {
+        let mut ends = Vec::new();
+        for env in [&mut one, &mut four] {
+            env.reset_episode(Some(seed)).unwrap();
+            for _ in 0..period {
+                env.step_in_place(&[0.0; 7]).unwrap();
+            }
+            let s = env.summary();
+            assert_eq!(s.replans, 1, "seed {seed}: one re-plan is due");
+            ends.push((s.replan_failures == 0).then(|| env.reference().unwrap().end_step()));
+        }
+        match (ends[0], ends[1]) {
+            (Some(a), Some(b)) => {
+                assert!(b <= a, "seed {seed}: four draws end at {b}, one at {a}");
+                better += usize::from(b < a);
+            }
+            (Some(_), None) => panic!("seed {seed}: one draw finds a plan, four do not"),
+            (None, b) => better += usize::from(b.is_some()),
+        }
+    }
+    assert!(better >= 2, "better in {better} of 12");
+}
+
 /// (successes, collisions) of `policy` over `episodes` seeded episodes of the family.
 fn outcomes(mode: GuidanceMode, period: f64, policy: ScriptedPolicy, episodes: u64) -> (u32, u32) {
     let mut c = ArmEnvConfig::dynamic().with_guidance(mode);

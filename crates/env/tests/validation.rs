@@ -338,6 +338,8 @@ fn sizes_that_allocate_or_loop_are_bounded() {
         ("guidance.replan_max", |c| {
             c.guidance.replan_max = usize::MAX
         }),
+        ("guidance.replan_draws", |c| c.guidance.replan_draws = 0),
+        ("guidance.replan_draws", |c| c.guidance.replan_draws = 17),
     ];
     for (field, set) in cases {
         let mut c = ArmEnvConfig::paper();

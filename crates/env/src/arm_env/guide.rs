@@ -437,14 +437,25 @@ impl ArmEnv {
             }
         };
         let kind = self.config.guidance.reference_kind();
+        let knowledge = self.knowledge(t0);
         let planned = goal.and_then(|goal| {
-            let trajectory = match kind {
+            let mut draw = || match kind {
                 ReferenceKind::Rrt => planning.plan_joint(&self.q, &goal, &snap, t0, &mut rng),
                 ReferenceKind::SpaceTime => {
-                    planning.plan_spacetime(&self.q, t0, &goal, &self.knowledge(t0), &mut rng)
+                    planning.plan_spacetime(&self.q, t0, &goal, &knowledge, &mut rng)
                 }
-            }?;
-            let r = self.sampled(&trajectory)?;
+            };
+            // the soonest of the draws; the first one's error when every draw fails
+            let mut trajectory = draw();
+            for _ in 1..self.config.guidance.replan_draws {
+                match (&trajectory, draw()) {
+                    (Ok(a), Ok(b)) if b.end_s() >= a.end_s() => {}
+                    (Ok(_), Err(_)) => {}
+                    (Err(_), Err(_)) => {}
+                    (_, b) => trajectory = b,
+                }
+            }
+            let r = self.sampled(&trajectory?)?;
             Ok((goal, r))
         });
         self.rng_plan = rng;
