@@ -437,7 +437,10 @@ impl ArmEnv {
             }
         };
         let kind = self.config.guidance.reference_kind();
-        let knowledge = self.knowledge(t0);
+        let knowledge = match kind {
+            ReferenceKind::SpaceTime => self.knowledge(t0),
+            ReferenceKind::Rrt => Vec::new(),
+        };
         let planned = goal.and_then(|goal| {
             let mut draw = || match kind {
                 ReferenceKind::Rrt => planning.plan_joint(&self.q, &goal, &snap, t0, &mut rng),
@@ -448,11 +451,14 @@ impl ArmEnv {
             // the soonest of the draws; the first one's error when every draw fails
             let mut trajectory = draw();
             for _ in 1..self.config.guidance.replan_draws {
-                match (&trajectory, draw()) {
-                    (Ok(a), Ok(b)) if b.end_s() >= a.end_s() => {}
-                    (Ok(_), Err(_)) => {}
-                    (Err(_), Err(_)) => {}
-                    (_, b) => trajectory = b,
+                let next = draw();
+                let sooner = match (&trajectory, &next) {
+                    (Ok(a), Ok(b)) => b.end_s() < a.end_s(),
+                    (Err(_), Ok(_)) => true,
+                    _ => false,
+                };
+                if sooner {
+                    trajectory = next;
                 }
             }
             let r = self.sampled(&trajectory?)?;
