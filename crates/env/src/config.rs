@@ -324,6 +324,10 @@ pub struct GuidanceConfig {
     pub waypoint_tolerance_m: f64,
     /// Latest arrival of a space-time plan, s after its start, in `(0, 3600]`. Default 6.
     pub spacetime_horizon_s: f64,
+    /// Space-time plans: once a path is found, the edges to the goal at full speed from up to
+    /// this many other tree vertices that would arrive sooner are tried, soonest first, and the
+    /// first valid one ends the path instead, in `[0, 100,000]`. Default 0 (the first path found).
+    pub spacetime_sooner_goal_checks: usize,
     /// `Replan`: how far ahead the reference is checked against the moving obstacles, s, in
     /// `[0, 3600]`. Default 0.5.
     pub replan_lookahead_s: f64,
@@ -419,6 +423,7 @@ impl Default for GuidanceConfig {
             waypoint_spacing_m: 0.15,
             waypoint_tolerance_m: 0.1,
             spacetime_horizon_s: 6.0,
+            spacetime_sooner_goal_checks: 0,
             replan_lookahead_s: 0.5,
             prediction: Prediction::Known,
             replan_period_s: 0.0,
@@ -946,6 +951,12 @@ impl ArmEnvConfig {
             Range::closed(0.0, HOUR_S),
         )?;
         count("guidance.replan_draws", g.replan_draws as u64, 1, 16)?;
+        count(
+            "guidance.spacetime_sooner_goal_checks",
+            g.spacetime_sooner_goal_checks as u64,
+            0,
+            100_000,
+        )?;
         count(
             "guidance.replan_max",
             g.replan_max as u64,

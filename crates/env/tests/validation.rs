@@ -340,6 +340,9 @@ fn sizes_that_allocate_or_loop_are_bounded() {
         }),
         ("guidance.replan_draws", |c| c.guidance.replan_draws = 0),
         ("guidance.replan_draws", |c| c.guidance.replan_draws = 17),
+        ("guidance.spacetime_sooner_goal_checks", |c| {
+            c.guidance.spacetime_sooner_goal_checks = 100_001
+        }),
     ];
     for (field, set) in cases {
         let mut c = ArmEnvConfig::paper();

@@ -61,6 +61,10 @@ pub struct SpaceTimeConfig {
     pub time_weight: f64,
     /// Random shortcut attempts on the found path (each keeps the vertices' times). Default 100.
     pub shortcut_attempts: usize,
+    /// Once a path is found, the edges to the goal at full speed from up to this many other tree
+    /// vertices that would arrive sooner are tried, soonest first; the first valid one (with its
+    /// hold) replaces the path's last edge. Default 0 (the first path found).
+    pub sooner_goal_checks: usize,
     /// Most iterations before [`Error::Timeout`]. Default 100,000.
     pub max_iterations: u64,
     /// Most wall time before [`Error::Timeout`], in seconds; may be infinite. Default 10.
@@ -85,6 +89,7 @@ impl Default for SpaceTimeConfig {
             goal_hold_s: 0.0,
             time_weight: 0.1,
             shortcut_attempts: 100,
+            sooner_goal_checks: 0,
             max_iterations: 100_000,
             max_time_s: 10.0,
             nearest: NearestNeighborKind::Auto,
@@ -202,12 +207,7 @@ impl SpaceTimeRrt {
 
     /// Shortest time to move from `a` to `b` within the velocity limits, in seconds.
     fn min_time<S: ConfigurationSpace + ?Sized>(&mut self, space: &S, a: &[f64], b: &[f64]) -> f64 {
-        space.difference(a, b, &mut self.diff);
-        self.diff
-            .iter()
-            .zip(&self.config.max_velocity)
-            .map(|(d, v)| d.abs() / v)
-            .fold(0.0, f64::max)
+        Self::need(&self.config, &mut self.diff, space, a, b)
     }
 
     /// Whether the timed edge `(a, ta) -> (b, tb)` is valid (assuming `(a, ta)` is).
@@ -414,7 +414,8 @@ impl SpaceTimeRrt {
     }
 
     /// Tries the edge from vertex `v` to the goal at full speed (and the hold after arrival); on
-    /// success, returns the shortcut trajectory.
+    /// success, returns the shortcut trajectory (from the vertex arriving soonest, with
+    /// `sooner_goal_checks`).
     #[allow(clippy::too_many_arguments)]
     fn try_goal<S, V>(
         &mut self,
@@ -431,42 +432,28 @@ impl SpaceTimeRrt {
         V: TimedValidityChecker + ?Sized,
     {
         let d = space.dimension();
-        let cfg = &self.config;
-        let qv = &self.states[v * d..(v + 1) * d];
-        let tv = self.times[v];
-        space.difference(qv, goal, &mut self.diff);
-        let need = self
-            .diff
-            .iter()
-            .zip(&cfg.max_velocity)
-            .map(|(dk, vk)| dk.abs() / vk)
-            .fold(0.0, f64::max);
-        let t_arr = tv + need;
-        if t_arr > t_end {
+        let Some((mut t_arr, mut need)) = self.goal_edge(space, checker, counters, v, goal, t_end)
+        else {
             return Ok(None);
-        }
-        if need > 0.0
-            && !Self::check_edge(
-                cfg,
-                &mut self.scratch,
-                space,
-                checker,
-                counters,
-                qv,
-                tv,
-                goal,
-                t_arr,
-            )
-        {
-            return Ok(None);
-        }
-        // hold the goal
-        let holds = segments(cfg.goal_hold_s, cfg.time_resolution_s);
-        if cfg.goal_hold_s > 0.0 {
-            for j in 1..=holds {
-                counters.validity += 1;
-                if !checker.is_valid_at(goal, t_arr + cfg.goal_hold_s * j as f64 / holds as f64) {
-                    return Ok(None);
+        };
+        let mut v = v;
+        if self.config.sooner_goal_checks > 0 {
+            let mut sooner: Vec<(f64, usize)> = (0..self.parents.len())
+                .map(|c| {
+                    let qc = &self.states[c * d..(c + 1) * d];
+                    (
+                        self.times[c] + Self::need(&self.config, &mut self.diff, space, qc, goal),
+                        c,
+                    )
+                })
+                .filter(|&(t, c)| t < t_arr && c != v)
+                .collect();
+            sooner.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            for &(_, c) in sooner.iter().take(self.config.sooner_goal_checks) {
+                if let Some(found) = self.goal_edge(space, checker, counters, c, goal, t_end) {
+                    v = c;
+                    (t_arr, need) = found;
+                    break;
                 }
             }
         }
@@ -497,6 +484,73 @@ impl SpaceTimeRrt {
             Path::from_flat(d, flat)?,
             times,
         )?))
+    }
+
+    /// Shortest time from `a` to `b` within the speed limits of `config`, s.
+    fn need<S: ConfigurationSpace + ?Sized>(
+        config: &SpaceTimeConfig,
+        diff: &mut [f64],
+        space: &S,
+        a: &[f64],
+        b: &[f64],
+    ) -> f64 {
+        space.difference(a, b, diff);
+        diff.iter()
+            .zip(&config.max_velocity)
+            .map(|(dk, vk)| dk.abs() / vk)
+            .fold(0.0, f64::max)
+    }
+
+    /// The arrival time and duration of the edge from vertex `v` to the goal at full speed, when
+    /// it arrives by `t_end` and the edge and the hold after it are valid.
+    fn goal_edge<S, V>(
+        &mut self,
+        space: &S,
+        checker: &mut V,
+        counters: &mut Counters,
+        v: usize,
+        goal: &[f64],
+        t_end: f64,
+    ) -> Option<(f64, f64)>
+    where
+        S: ConfigurationSpace + ?Sized,
+        V: TimedValidityChecker + ?Sized,
+    {
+        let d = space.dimension();
+        let cfg = &self.config;
+        let qv = &self.states[v * d..(v + 1) * d];
+        let tv = self.times[v];
+        let need = Self::need(cfg, &mut self.diff, space, qv, goal);
+        let t_arr = tv + need;
+        if t_arr > t_end {
+            return None;
+        }
+        if need > 0.0
+            && !Self::check_edge(
+                cfg,
+                &mut self.scratch,
+                space,
+                checker,
+                counters,
+                qv,
+                tv,
+                goal,
+                t_arr,
+            )
+        {
+            return None;
+        }
+        // hold the goal
+        let holds = segments(cfg.goal_hold_s, cfg.time_resolution_s);
+        if cfg.goal_hold_s > 0.0 {
+            for j in 1..=holds {
+                counters.validity += 1;
+                if !checker.is_valid_at(goal, t_arr + cfg.goal_hold_s * j as f64 / holds as f64) {
+                    return None;
+                }
+            }
+        }
+        Some((t_arr, need))
     }
 
     /// Random shortcuts between vertices that keep their times, when the direct timed edge is

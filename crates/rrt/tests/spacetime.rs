@@ -80,6 +80,48 @@ fn straight_move_collides_but_timed_plan_does_not() {
     }
 }
 
+/// With `sooner_goal_checks`, a found path ends at the tree vertex that reaches the goal
+/// soonest: on the same seeds it never arrives later than the first path found, arrives sooner
+/// on some, and stays clear of the true disc at every millisecond.
+#[test]
+fn sooner_goal_checks_never_arrive_later() {
+    let space = JointSpace::cube(2, -1.0, 1.0).unwrap();
+    let (start, goal) = ([-0.8, 0.0], [0.8, 0.0]);
+    let solve = |seed, checks| {
+        let mut checker = |q: &[f64], t: f64| clear_of(q, t, R + 0.02);
+        SpaceTimeRrt::new(SpaceTimeConfig {
+            sooner_goal_checks: checks,
+            shortcut_attempts: 0,
+            ..config()
+        })
+        .unwrap()
+        .solve(
+            &space,
+            &mut checker,
+            &start,
+            0.0,
+            &goal,
+            &mut ChaCha8Rng::seed_from_u64(seed),
+        )
+        .unwrap()
+        .trajectory
+    };
+    let mut sooner = 0;
+    for seed in 0..20 {
+        let (first, best) = (solve(seed, 0), solve(seed, 1000));
+        assert!(best.end_s() <= first.end_s(), "seed {seed}: later");
+        sooner += usize::from(best.end_s() < first.end_s() - 1e-6);
+        assert_eq!(best.path().last().unwrap(), &goal);
+        let mut q = [0.0; 2];
+        for i in 0..=(best.end_s() / 1e-3).ceil() as usize {
+            let t = i as f64 * 1e-3;
+            best.sample(&space, t, &mut q).unwrap();
+            assert!(clear_of(&q, t, R), "seed {seed}: collision at t = {t}");
+        }
+    }
+    assert!(sooner >= 5, "sooner on {sooner} of 20 seeds");
+}
+
 #[test]
 fn same_seed_same_trajectory() {
     let space = JointSpace::cube(2, -1.0, 1.0).unwrap();

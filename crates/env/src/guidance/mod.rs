@@ -282,6 +282,7 @@ impl Planning<'_> {
             time_resolution_s: 0.02,
             goal_hold_s: GOAL_HOLD_S,
             shortcut_attempts: self.config.shortcut_attempts,
+            sooner_goal_checks: self.config.spacetime_sooner_goal_checks,
             max_iterations: self.config.planner.max_iterations,
             max_time_s: self.config.planner.max_time_s,
             nearest: self.config.planner.nearest,
