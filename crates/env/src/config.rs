@@ -359,6 +359,12 @@ pub struct GuidanceConfig {
     /// other on the planner's random stream; the one that arrives soonest is taken, and the
     /// re-plan fails only when every draw does. In `[1, 16]`. Default 1.
     pub replan_draws: usize,
+    /// A goal search whose first inverse kinematics (from the current configuration) is blocked
+    /// takes, of the collision-free solutions its restarts find, the one nearest to the current
+    /// configuration (the largest joint difference) instead of the first; with a goal region,
+    /// the target and the region's points are each tried from the current configuration before
+    /// any restart. A new goal then stays on the arm's side. Default false.
+    pub goal_nearest: bool,
     /// `prediction = "learned"`: the [`MotionModel`](crate::MotionModel) file (JSON), a path
     /// relative to the working directory. Default none.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -430,6 +436,7 @@ impl Default for GuidanceConfig {
             replan_keep_valid: false,
             replan_keep_earlier: false,
             replan_draws: 1,
+            goal_nearest: false,
             motion_model: None,
             motion_quantile: 0.5,
             goal_radius_m: 0.0,

@@ -154,11 +154,32 @@ impl Planning<'_> {
         rng: &mut impl Rng,
     ) -> Result<Vec<f64>> {
         let avoid: Vec<SphereSet> = avoid.iter().map(|s| SphereSet::new(s)).collect();
+        self.goal_search(
+            target_m,
+            start_q,
+            &avoid,
+            self.config.ik_attempts.max(1),
+            rng,
+        )
+    }
+
+    /// IK of `target_m` from `start_q`, then from random configurations, `attempts` in all: the
+    /// first solution clear of every set of `avoid` or, with `goal_nearest` when the first
+    /// attempt's is not, the clear one nearest to `start_q` (the largest joint difference).
+    fn goal_search(
+        &self,
+        target_m: &Vector3<f64>,
+        start_q: &[f64],
+        avoid: &[SphereSet],
+        attempts: usize,
+        rng: &mut impl Rng,
+    ) -> Result<Vec<f64>> {
         let mut poses = vec![Isometry3::identity(); self.robot.num_links()];
         let target = Point3::from(*target_m);
         let mut init = start_q.to_vec();
         let mut last_err = None;
-        for attempt in 0..self.config.ik_attempts.max(1) {
+        let mut nearest: Option<(f64, Vec<f64>)> = None;
+        for attempt in 0..attempts {
             if attempt > 0 {
                 init = self.robot.sample_q(rng);
             }
@@ -168,11 +189,25 @@ impl Planning<'_> {
             {
                 Ok(sol) => {
                     if avoid.iter().all(|s| self.valid(&sol.q, s, &mut poses)) {
-                        return Ok(sol.q);
+                        if attempt == 0 || !self.config.goal_nearest {
+                            return Ok(sol.q);
+                        }
+                        let d = sol
+                            .q
+                            .iter()
+                            .zip(start_q)
+                            .map(|(a, b)| (a - b).abs())
+                            .fold(0.0, f64::max);
+                        if nearest.as_ref().is_none_or(|(best, _)| d < *best) {
+                            nearest = Some((d, sol.q));
+                        }
                     }
                 }
                 Err(e) => last_err = Some(e),
             }
+        }
+        if let Some((_, q)) = nearest {
+            return Ok(q);
         }
         Err(match last_err {
             Some(e) => e.into(),
@@ -186,7 +221,8 @@ impl Planning<'_> {
     /// [`goal_configuration`](Self::goal_configuration) of `target_m` or, when it has none, of
     /// the first point up to `radius_m` from it that has one: points on 14 directions (the
     /// axes and the cube's diagonals) at half and all of the radius, tried farthest from the
-    /// spheres of `avoid` first, the eight farthest at most.
+    /// spheres of `avoid` first, the eight farthest at most. With `goal_nearest`, the target
+    /// and those points are first tried each by IK from `start_q` alone.
     pub fn goal_configuration_near(
         &self,
         target_m: &Vector3<f64>,
@@ -195,29 +231,21 @@ impl Planning<'_> {
         avoid: &[&[Sphere]],
         rng: &mut impl Rng,
     ) -> Result<Vec<f64>> {
+        if self.config.goal_nearest && radius_m > 0.0 {
+            let sets: Vec<SphereSet> = avoid.iter().map(|s| SphereSet::new(s)).collect();
+            let points = region_points(target_m, radius_m, avoid);
+            for p in std::iter::once(target_m).chain(&points) {
+                if let Ok(g) = self.goal_search(p, start_q, &sets, 1, rng) {
+                    return Ok(g);
+                }
+            }
+        }
         let exact = self.goal_configuration(target_m, start_q, avoid, rng);
         if exact.is_ok() || radius_m <= 0.0 {
             return exact;
         }
-        let clearance = |p: &Vector3<f64>| {
-            avoid
-                .iter()
-                .flat_map(|s| s.iter())
-                .map(|s| (p - s.center_m.coords).norm() - s.radius_m)
-                .fold(f64::INFINITY, f64::min)
-        };
-        let mut points: Vec<(f64, Vector3<f64>)> = Vec::with_capacity(28);
-        for ring in [0.5 * radius_m, radius_m] {
-            for d in GOAL_DIRECTIONS {
-                let d = Vector3::from(d);
-                let p = target_m + d / d.norm() * ring;
-                points.push((clearance(&p), p));
-            }
-        }
-        // farthest first; the stable sort keeps the listed order among ties
-        points.sort_by(|a, b| b.0.total_cmp(&a.0));
         let mut last = exact;
-        for (_, p) in points.iter().take(8) {
+        for p in &region_points(target_m, radius_m, avoid) {
             last = self.goal_configuration(p, start_q, avoid, rng);
             if last.is_ok() {
                 return last;
@@ -293,6 +321,29 @@ impl Planning<'_> {
             .solve(self.space, &mut checker, start, t0_s, goal, rng)?
             .trajectory)
     }
+}
+
+/// The points a goal region tries, up to `radius_m` from `target_m`: on the 14 directions of
+/// `GOAL_DIRECTIONS` at half and all of the radius, the eight farthest from the spheres of
+/// `avoid`, farthest first (the listed order among ties).
+fn region_points(target_m: &Vector3<f64>, radius_m: f64, avoid: &[&[Sphere]]) -> Vec<Vector3<f64>> {
+    let clearance = |p: &Vector3<f64>| {
+        avoid
+            .iter()
+            .flat_map(|s| s.iter())
+            .map(|s| (p - s.center_m.coords).norm() - s.radius_m)
+            .fold(f64::INFINITY, f64::min)
+    };
+    let mut points: Vec<(f64, Vector3<f64>)> = Vec::with_capacity(28);
+    for ring in [0.5 * radius_m, radius_m] {
+        for d in GOAL_DIRECTIONS {
+            let d = Vector3::from(d);
+            let p = target_m + d / d.norm() * ring;
+            points.push((clearance(&p), p));
+        }
+    }
+    points.sort_by(|a, b| b.0.total_cmp(&a.0));
+    points.into_iter().take(8).map(|(_, p)| p).collect()
 }
 
 #[cfg(test)]
@@ -479,5 +530,53 @@ mod tests {
         let tolerance = scene.config.ik.tolerance_m;
         assert!((ee - target).norm() <= radius + tolerance, "{ee:?}");
         assert!(scene.valid(&q, &sphere));
+    }
+
+    /// With `goal_nearest`, a goal search whose first inverse kinematics is blocked (a sphere on
+    /// that solution's elbow) returns, from the same random restarts, a clear goal at the target
+    /// that is never farther from the start than the first clear one, and nearer for some seeds.
+    #[test]
+    fn the_nearest_goal_is_no_farther_than_the_first() {
+        let mut scene = Scene::paper(0.0);
+        let target = Vector3::from(ArmEnvConfig::paper().target_m);
+        let start = vec![0.3, 0.4, 0.0, -1.0, 0.0, 0.8, 0.0];
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let q0 = scene
+            .planning()
+            .goal_configuration(&target, &start, &[], &mut rng)
+            .unwrap();
+        let mut poses = vec![Isometry3::identity(); scene.robot.num_links()];
+        scene.robot.fk(&q0, &mut poses).unwrap();
+        let elbow = Point3::from(poses[4].translation.vector);
+        let sphere = [Sphere::new(elbow, 0.08)];
+        assert!(!scene.valid(&q0, &sphere));
+        let far = |q: &[f64]| {
+            q.iter()
+                .zip(&start)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max)
+        };
+        let mut nearer = 0;
+        for seed in 0..8 {
+            let mut goal = |nearest| {
+                scene.config.goal_nearest = nearest;
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                scene
+                    .planning()
+                    .goal_configuration(&target, &start, &[&sphere], &mut rng)
+                    .unwrap()
+            };
+            let (first, nearest) = (goal(false), goal(true));
+            assert!(far(&nearest) <= far(&first), "seed {seed}");
+            nearer += usize::from(far(&nearest) < far(&first) - 1e-6);
+            scene.robot.fk(&nearest, &mut poses).unwrap();
+            let ee = poses[scene.robot.last_link()].translation.vector;
+            assert!(
+                (ee - target).norm() <= scene.config.ik.tolerance_m,
+                "{ee:?}"
+            );
+            assert!(scene.valid(&nearest, &sphere));
+        }
+        assert!(nearer >= 2, "nearer for {nearer} of 8 seeds");
     }
 }
