@@ -104,7 +104,7 @@ fn run() -> anyhow::Result<()> {
             SafetyArg::Pf => SafetyKind::PotentialField,
             SafetyArg::Cbf => SafetyKind::Cbf,
         },
-        ..SafetyConfig::default()
+        ..config.safety
     };
     if let Some(g) = args.guidance {
         config.guidance.mode = match g {

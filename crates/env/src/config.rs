@@ -365,6 +365,11 @@ pub struct GuidanceConfig {
     /// the target and the region's points are each tried from the current configuration before
     /// any restart. A new goal then stays on the arm's side. Default false.
     pub goal_nearest: bool,
+    /// Goal searches: restart `a` (from 1) of the inverse kinematics starts uniformly within
+    /// `a` times this of the current configuration in each joint (within the limits), so that
+    /// the first restarts stay near the arm and the later ones reach across its range, rad, in
+    /// `[0, 10]`; 0 starts every restart uniformly over the limits. Default 0.
+    pub goal_restart_spread_rad: f64,
     /// `prediction = "learned"`: the [`MotionModel`](crate::MotionModel) file (JSON), a path
     /// relative to the working directory. Default none.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -437,6 +442,7 @@ impl Default for GuidanceConfig {
             replan_keep_earlier: false,
             replan_draws: 1,
             goal_nearest: false,
+            goal_restart_spread_rad: 0.0,
             motion_model: None,
             motion_quantile: 0.5,
             goal_radius_m: 0.0,
@@ -735,6 +741,7 @@ impl ArmEnvConfig {
         const REWARD_FLOOR: f64 = 1e-6;
         // Longest time span of guidance settings, s.
         const HOUR_S: f64 = 3600.0;
+        self.safety.check()?;
         let r = &self.reward;
         let g = &self.guidance;
         let p = &g.planner;
@@ -995,6 +1002,11 @@ impl ArmEnvConfig {
             g.staging_radius_m,
             Range::closed(0.0, SCENE_M),
         )?;
+        check(
+            "guidance.goal_restart_spread_rad",
+            g.goal_restart_spread_rad,
+            Range::closed(0.0, 10.0),
+        )?;
         // arriving at the goal is a success: below the success radius
         check(
             "guidance.goal_radius_m",
@@ -1218,6 +1230,19 @@ impl std::fmt::Display for Range {
 }
 
 /// `v` is finite and in `range`.
+/// The safety layer's settings in range (`safety.*`): influence, gain and buffer in
+/// `[0, 10]`, `[0, 1000]` and `[0, 10]`, alpha in `[0, 10,000]` 1/s.
+pub(crate) fn check_safety(s: &crate::SafetyConfig) -> Result<()> {
+    check(
+        "safety.influence_m",
+        s.influence_m,
+        Range::closed(0.0, 10.0),
+    )?;
+    check("safety.gain", s.gain, Range::closed(0.0, 1e3))?;
+    check("safety.alpha_per_s", s.alpha_per_s, Range::closed(0.0, 1e4))?;
+    check("safety.buffer_m", s.buffer_m, Range::closed(0.0, 10.0))
+}
+
 fn check(field: &'static str, v: f64, range: Range) -> Result<()> {
     if range.contains(v) {
         Ok(())

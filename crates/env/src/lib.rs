@@ -46,7 +46,7 @@ pub use reward::{
     RewardTerms, direction_reward, obstacle_reward, position_reward, posture_reward,
     smoothness_reward,
 };
-pub use safety::{SafetyConfig, SafetyKind};
+pub use safety::{CbfFallback, RELAXED_WEIGHT, SafetyConfig, SafetyKind};
 pub use scene::{ConstantVelocity, DrawnScene, SphereMotion, Waypoints};
 pub use vec_env::{VecEnv, VecEnvError};
 pub use veer_collision::{ModelGeometry, ObstacleMotion};

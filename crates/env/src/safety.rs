@@ -14,7 +14,9 @@
 //!   barrier `h = d - margin - buffer` from falling faster than `alpha h`:
 //!   `nᵀ J q̇ <= n · v + alpha h`, within each joint's full speed; a quadratic program solved by
 //!   Clarabel (an interior point solver in Rust). When it has no solution (a sphere too fast
-//!   to escape within the speed limits) the potential field answers instead.
+//!   to escape within the speed limits) the potential field answers instead, or, with
+//!   [`CbfFallback::Relaxed`], the same program with a slack on each barrier, weighted far above
+//!   the tracking term: the command that lets the barriers fall least faster than allowed.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -40,21 +42,41 @@ pub enum SafetyKind {
     Cbf,
 }
 
+/// What the control barrier does when its program has no solution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum CbfFallback {
+    /// The potential field answers. Default.
+    #[default]
+    PotentialField,
+    /// The program with a slack on each barrier (weight [`RELAXED_WEIGHT`]): the command within
+    /// full speed that violates the barriers least, nearest to the one asked for.
+    Relaxed,
+}
+
+/// Weight of the squared slack of a barrier against the squared command error, `(rad/s)² / (m/s)²`.
+pub const RELAXED_WEIGHT: f64 = 1e4;
+
 /// Settings of the safety layer.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SafetyConfig {
     /// The layer. Default none.
     pub kind: SafetyKind,
-    /// Spheres nearer than this (signed distance) act on the command, m. Default 0.15.
+    /// Spheres nearer than this (signed distance) act on the command, m, in `[0, 10]`. Default
+    /// 0.15.
     pub influence_m: f64,
-    /// Potential field: gain of the repulsive speed, m³/s. Default 0.002 (0.13 m/s at 5 cm,
+    /// Potential field: gain of the repulsive speed, m³/s, in `[0, 1000]`. Default 0.002 (0.13 m/s at 5 cm,
     /// 0.5 m/s at 3 cm, within the default influence).
     pub gain: f64,
-    /// Control barrier: how fast a barrier may fall relative to its value, 1/s. Default 4.
+    /// Control barrier: how fast a barrier may fall relative to its value, 1/s, in `[0, 10,000]`.
+    /// Default 4.
     pub alpha_per_s: f64,
-    /// Control barrier: distance kept beyond the collision margin, m. Default 0.02.
+    /// Control barrier: distance kept beyond the collision margin, m, in `[0, 10]`. Default 0.02.
     pub buffer_m: f64,
+    /// Control barrier: what answers when the program has no solution. Default the potential
+    /// field.
+    pub fallback: CbfFallback,
 }
 
 impl Default for SafetyConfig {
@@ -65,6 +87,7 @@ impl Default for SafetyConfig {
             gain: 0.002,
             alpha_per_s: 4.0,
             buffer_m: 0.02,
+            fallback: CbfFallback::PotentialField,
         }
     }
 }
@@ -89,17 +112,28 @@ impl SafetyConfig {
         if self.kind == SafetyKind::None {
             return Ok(());
         }
+        self.check()?;
         let contacts = self.contacts(env)?;
         match self.kind {
             SafetyKind::None => {}
             SafetyKind::PotentialField => self.repel(&contacts, qdot, vmax),
             SafetyKind::Cbf => {
-                if !self.barrier(env, &contacts, qdot, vmax) {
-                    self.repel(&contacts, qdot, vmax);
+                if !self.barrier(env, &contacts, qdot, vmax, false) {
+                    let relaxed = self.fallback == CbfFallback::Relaxed
+                        && self.barrier(env, &contacts, qdot, vmax, true);
+                    if !relaxed {
+                        self.repel(&contacts, qdot, vmax);
+                    }
                 }
             }
         }
         Ok(())
+    }
+
+    /// Every field finite and in range (influence, gain and buffer in `[0, 10]` m, `[0, 1000]`
+    /// m³/s and `[0, 10]` m, alpha in `[0, 10,000]` 1/s), or [`EnvError::InvalidConfig`].
+    pub fn check(&self) -> Result<()> {
+        crate::config::check_safety(self)
     }
 
     /// The nearest link of every sphere within `influence_m`.
@@ -169,28 +203,47 @@ impl SafetyConfig {
         }
     }
 
-    /// The barrier QP; false when it has no solution.
-    fn barrier(&self, env: &ArmEnv, contacts: &[Contact], qdot: &mut [f64], vmax: f64) -> bool {
+    /// The barrier QP, with a slack on each barrier when `relaxed`; false when it has no
+    /// solution.
+    fn barrier(
+        &self,
+        env: &ArmEnv,
+        contacts: &[Contact],
+        qdot: &mut [f64],
+        vmax: f64,
+        relaxed: bool,
+    ) -> bool {
         let dof = qdot.len();
+        let k = contacts.len();
+        // variables: the command, then (relaxed) one slack per contact
+        let n = if relaxed { dof + k } else { dof };
         let margin = env.config().collision_margin_m + self.buffer_m;
-        // rows: one per contact, then q <= vmax and -q <= vmax
-        let m = contacts.len() + 2 * dof;
-        let mut dense = vec![vec![0.0; dof]; m];
+        // rows: one per contact, then q <= vmax and -q <= vmax, then (relaxed) -s <= 0
+        let m = k + 2 * dof + if relaxed { k } else { 0 };
+        let mut dense = vec![vec![0.0; n]; m];
         let mut b = vec![0.0; m];
         for (i, c) in contacts.iter().enumerate() {
-            dense[i].copy_from_slice(&c.row);
+            dense[i][..dof].copy_from_slice(&c.row);
             b[i] = c.normal.dot(&c.velocity) + self.alpha_per_s * (c.distance_m - margin);
+            if relaxed {
+                dense[i][dof + i] = -1.0;
+                dense[k + 2 * dof + i][dof + i] = -1.0;
+            }
         }
         for j in 0..dof {
-            let k = contacts.len();
             dense[k + 2 * j][j] = 1.0;
             dense[k + 2 * j + 1][j] = -1.0;
             b[k + 2 * j] = vmax;
             b[k + 2 * j + 1] = vmax;
         }
-        let a = csc(&dense, dof);
-        let p = CscMatrix::identity(dof);
-        let q: Vec<f64> = qdot.iter().map(|v| -v).collect();
+        let a = csc(&dense, n);
+        let weights: Vec<f64> = (0..n)
+            .map(|i| if i < dof { 1.0 } else { RELAXED_WEIGHT })
+            .collect();
+        let p = diagonal(&weights);
+        let q: Vec<f64> = (0..n)
+            .map(|i| if i < dof { -qdot[i] } else { 0.0 })
+            .collect();
         let Ok(settings) = DefaultSettingsBuilder::default()
             .verbose(false)
             .max_iter(50)
@@ -216,6 +269,12 @@ impl SafetyConfig {
     }
 }
 
+/// A diagonal matrix in compressed sparse columns.
+fn diagonal(d: &[f64]) -> CscMatrix<f64> {
+    let n = d.len();
+    CscMatrix::new(n, n, (0..=n).collect(), (0..n).collect(), d.to_vec())
+}
+
 /// A dense `rows x cols` matrix in compressed sparse columns.
 fn csc(dense: &[Vec<f64>], cols: usize) -> CscMatrix<f64> {
     let mut colptr = vec![0];
@@ -230,4 +289,126 @@ fn csc(dense: &[Vec<f64>], cols: usize) -> CscMatrix<f64> {
         colptr.push(rowval.len());
     }
     CscMatrix::new(dense.len(), cols, colptr, rowval, nzval)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{ArmEnvConfig, ObstacleConfig};
+
+    const LINK: usize = 4;
+
+    /// The arm upright at zero, with one sphere of 5 cm coming at link 4's origin along -x at
+    /// `speed_mps`, its surface `gap_m` from the arm's nearest link.
+    fn closing_sphere(gap_m: f64, speed_mps: f64) -> ArmEnv {
+        let mut c = ArmEnvConfig::paper();
+        c.randomize_phase = false;
+        c.obstacles.clear();
+        let env = ArmEnv::new(c.clone()).unwrap();
+        let poses = env.robot().fk_vec(env.q()).unwrap();
+        let elbow = poses[LINK].translation.vector;
+        let gap_at = |s: f64| {
+            let centre = Point3::from(elbow + Vector3::x() * s);
+            let d = env
+                .collision_model()
+                .closest(&poses, &Sphere::new(centre, 0.05));
+            d.unwrap().unwrap().signed_distance_m
+        };
+        // the centre's offset along +x that leaves `gap_m`, by bisection
+        let (mut lo, mut hi) = (0.0, 1.0);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if gap_at(mid) < gap_m {
+                lo = mid
+            } else {
+                hi = mid
+            }
+        }
+        let start = elbow + Vector3::x() * hi;
+        let end = elbow - Vector3::x() * 0.5;
+        c.obstacles.push(ObstacleConfig {
+            radius_m: 0.05,
+            start_m: [start.x, start.y, start.z],
+            end_m: [end.x, end.y, end.z],
+            speed_mps,
+            phase: 0.0,
+        });
+        let mut env = ArmEnv::new(c).unwrap();
+        env.reset_episode(Some(0)).unwrap();
+        env
+    }
+
+    fn full_speed(env: &ArmEnv) -> f64 {
+        env.config().action.scale * env.config().action.radps_per_unit
+    }
+
+    fn rate(c: &Contact, qdot: &[f64]) -> f64 {
+        c.row.iter().zip(qdot).map(|(a, b)| a * b).sum()
+    }
+
+    #[test]
+    fn the_relaxed_barrier_retreats_as_fast_as_the_joints_allow() {
+        let cbf = SafetyConfig {
+            kind: SafetyKind::Cbf,
+            fallback: CbfFallback::Relaxed,
+            ..SafetyConfig::default()
+        };
+        // faster than any retreat the arm's joints allow at the elbow
+        let env = closing_sphere(0.03, 3.0);
+        let vmax = full_speed(&env);
+        let contacts = cbf.contacts(&env).unwrap();
+        assert_eq!(contacts.len(), 1);
+        let mut strict = vec![0.0; 7];
+        assert!(!cbf.barrier(&env, &contacts, &mut strict, vmax, false));
+        // the fastest retreat within the speed box, a linear program solved by hand: each joint
+        // at full speed against the sign of its entry of nᵀ J
+        let fastest: f64 = -vmax * contacts[0].row.iter().map(|v| v.abs()).sum::<f64>();
+        assert!(fastest < -0.1, "the elbow retreats at most {fastest} m/s");
+        let mut qdot = vec![0.0; 7];
+        cbf.filter(&env, &mut qdot, vmax).unwrap();
+        assert!(qdot.iter().all(|v| v.abs() <= vmax));
+        let r = rate(&contacts[0], &qdot);
+        assert!(
+            r < 0.97 * fastest,
+            "retreats at {r} m/s of the box's {fastest}"
+        );
+        // the potential field, the default fallback, retreats no faster
+        let mut field = vec![0.0; 7];
+        SafetyConfig {
+            fallback: CbfFallback::PotentialField,
+            ..cbf
+        }
+        .filter(&env, &mut field, vmax)
+        .unwrap();
+        assert!(rate(&contacts[0], &field) >= r);
+    }
+
+    #[test]
+    fn out_of_range_settings_are_refused() {
+        let env = closing_sphere(0.16, 0.4);
+        for bad in [
+            SafetyConfig {
+                buffer_m: -1.0,
+                ..SafetyConfig::default()
+            },
+            SafetyConfig {
+                alpha_per_s: f64::NAN,
+                ..SafetyConfig::default()
+            },
+            SafetyConfig {
+                influence_m: f64::INFINITY,
+                ..SafetyConfig::default()
+            },
+        ] {
+            let cbf = SafetyConfig {
+                kind: SafetyKind::Cbf,
+                ..bad
+            };
+            let mut qdot = vec![0.0; 7];
+            assert!(matches!(
+                cbf.filter(&env, &mut qdot, 1.0),
+                Err(EnvError::InvalidConfig { .. })
+            ));
+        }
+    }
 }

@@ -112,6 +112,13 @@ fn float_fields() -> Vec<(&'static str, Set)> {
         ("guidance.staging_radius_m", |c, v| {
             c.guidance.staging_radius_m = v
         }),
+        ("guidance.goal_restart_spread_rad", |c, v| {
+            c.guidance.goal_restart_spread_rad = v
+        }),
+        ("safety.influence_m", |c, v| c.safety.influence_m = v),
+        ("safety.gain", |c, v| c.safety.gain = v),
+        ("safety.alpha_per_s", |c, v| c.safety.alpha_per_s = v),
+        ("safety.buffer_m", |c, v| c.safety.buffer_m = v),
     ]
 }
 

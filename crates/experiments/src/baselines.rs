@@ -94,7 +94,7 @@ pub struct BaselineRow {
 }
 
 /// The scene and policy of baseline `name` on `scene` (whose re-plan period it keeps; a scene
-/// without one re-plans every 0.25 s).
+/// without one re-plans every 0.25 s); a shield takes the scene's `safety` settings but its kind.
 pub fn baseline_setup(name: &str, scene: &ArmEnvConfig) -> Result<(ArmEnvConfig, ScriptedPolicy)> {
     let mut c = scene.clone();
     let period = if c.guidance.replan_period_s > 0.0 {
@@ -104,7 +104,7 @@ pub fn baseline_setup(name: &str, scene: &ArmEnvConfig) -> Result<(ArmEnvConfig,
     };
     let safety = |kind| SafetyConfig {
         kind,
-        ..SafetyConfig::default()
+        ..scene.safety
     };
     let policy = match name {
         "straight" => {

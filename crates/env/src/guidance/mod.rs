@@ -163,9 +163,10 @@ impl Planning<'_> {
         )
     }
 
-    /// IK of `target_m` from `start_q`, then from random configurations, `attempts` in all: the
-    /// first solution clear of every set of `avoid` or, with `goal_nearest` when the first
-    /// attempt's is not, the clear one nearest to `start_q` (the largest joint difference).
+    /// IK of `target_m` from `start_q`, then from random configurations ([`Self::restart`]),
+    /// `attempts` in all: the first solution clear of every set of `avoid` or, with
+    /// `goal_nearest` when the first attempt's is not, the clear one nearest to `start_q` (the
+    /// largest joint difference).
     fn goal_search(
         &self,
         target_m: &Vector3<f64>,
@@ -181,7 +182,7 @@ impl Planning<'_> {
         let mut nearest: Option<(f64, Vec<f64>)> = None;
         for attempt in 0..attempts {
             if attempt > 0 {
-                init = self.robot.sample_q(rng);
+                init = self.restart(start_q, attempt, rng);
             }
             match self
                 .robot
@@ -216,6 +217,29 @@ impl Planning<'_> {
                 reason: "no collision-free inverse-kinematics goal found".into(),
             },
         })
+    }
+
+    /// The initial configuration of IK restart `attempt` (from 1): uniform over the joint
+    /// limits or, with `goal_restart_spread_rad`, uniform within `attempt` times it of
+    /// `start_q` in each joint, within the limits.
+    fn restart(&self, start_q: &[f64], attempt: usize, rng: &mut impl Rng) -> Vec<f64> {
+        let spread = self.config.goal_restart_spread_rad;
+        if spread <= 0.0 {
+            return self.robot.sample_q(rng);
+        }
+        let half = spread * attempt as f64;
+        start_q
+            .iter()
+            .zip(self.robot.movable_limits())
+            .map(|(q, l)| {
+                let (lo, hi) = ((q - half).max(l.lower), (q + half).min(l.upper));
+                if hi > lo {
+                    rng.random_range(lo..=hi)
+                } else {
+                    *q
+                }
+            })
+            .collect()
     }
 
     /// [`goal_configuration`](Self::goal_configuration) of `target_m` or, when it has none, of
@@ -578,5 +602,57 @@ mod tests {
             assert!(scene.valid(&nearest, &sphere));
         }
         assert!(nearer >= 2, "nearer for {nearer} of 8 seeds");
+    }
+
+    /// With `goal_restart_spread_rad`, the restarts start near the arm first: in the blocked
+    /// scene above, the nearest clear goal found lies nearer to the start, over 8 seeds in all,
+    /// than with restarts drawn over the whole joint range, and stays clear and at the target.
+    #[test]
+    fn restarts_near_the_arm_find_nearer_goals() {
+        let mut scene = Scene::paper(0.0);
+        scene.config.goal_nearest = true;
+        let target = Vector3::from(ArmEnvConfig::paper().target_m);
+        let start = vec![0.3, 0.4, 0.0, -1.0, 0.0, 0.8, 0.0];
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let q0 = scene
+            .planning()
+            .goal_configuration(&target, &start, &[], &mut rng)
+            .unwrap();
+        let mut poses = vec![Isometry3::identity(); scene.robot.num_links()];
+        scene.robot.fk(&q0, &mut poses).unwrap();
+        let sphere = [Sphere::new(Point3::from(poses[4].translation.vector), 0.08)];
+        let far = |q: &[f64]| {
+            q.iter()
+                .zip(&start)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max)
+        };
+        let (mut uniform, mut local) = (0.0, 0.0);
+        for seed in 0..8 {
+            let mut goal = |spread| {
+                scene.config.goal_restart_spread_rad = spread;
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                scene
+                    .planning()
+                    .goal_configuration(&target, &start, &[&sphere], &mut rng)
+                    .unwrap()
+            };
+            let (u, l) = (goal(0.0), goal(0.15));
+            uniform += far(&u);
+            local += far(&l);
+            scene.robot.fk(&l, &mut poses).unwrap();
+            let ee = poses[scene.robot.last_link()].translation.vector;
+            assert!((ee - target).norm() <= scene.config.ik.tolerance_m);
+            assert!(scene.valid(&l, &sphere));
+            for (q, limit) in l.iter().zip(scene.robot.movable_limits()) {
+                assert!(limit.lower <= *q && *q <= limit.upper);
+            }
+        }
+        assert!(
+            local < 0.8 * uniform,
+            "mean {} rad near, {} uniform",
+            local / 8.0,
+            uniform / 8.0
+        );
     }
 }
