@@ -556,12 +556,10 @@ mod tests {
         assert!(scene.valid(&q, &sphere));
     }
 
-    /// With `goal_nearest`, a goal search whose first inverse kinematics is blocked (a sphere on
-    /// that solution's elbow) returns, from the same random restarts, a clear goal at the target
-    /// that is never farther from the start than the first clear one, and nearer for some seeds.
-    #[test]
-    fn the_nearest_goal_is_no_farther_than_the_first() {
-        let mut scene = Scene::paper(0.0);
+    /// The paper's scene, its target, a start, and a sphere on the elbow of the first goal
+    /// that IK finds from that start (which it blocks).
+    fn elbow_blocked() -> (Scene, Vector3<f64>, Vec<f64>, [Sphere; 1]) {
+        let scene = Scene::paper(0.0);
         let target = Vector3::from(ArmEnvConfig::paper().target_m);
         let start = vec![0.3, 0.4, 0.0, -1.0, 0.0, 0.8, 0.0];
         let mut rng = ChaCha8Rng::seed_from_u64(3);
@@ -571,15 +569,27 @@ mod tests {
             .unwrap();
         let mut poses = vec![Isometry3::identity(); scene.robot.num_links()];
         scene.robot.fk(&q0, &mut poses).unwrap();
-        let elbow = Point3::from(poses[4].translation.vector);
-        let sphere = [Sphere::new(elbow, 0.08)];
+        let sphere = [Sphere::new(Point3::from(poses[4].translation.vector), 0.08)];
         assert!(!scene.valid(&q0, &sphere));
-        let far = |q: &[f64]| {
-            q.iter()
-                .zip(&start)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max)
-        };
+        (scene, target, start, sphere)
+    }
+
+    /// The largest joint difference between `a` and `b`, rad.
+    fn joint_distance(a: &[f64], b: &[f64]) -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    }
+
+    /// With `goal_nearest`, a goal search whose first inverse kinematics is blocked (a sphere on
+    /// that solution's elbow) returns, from the same random restarts, a clear goal at the target
+    /// that is never farther from the start than the first clear one, and nearer for some seeds.
+    #[test]
+    fn the_nearest_goal_is_no_farther_than_the_first() {
+        let (mut scene, target, start, sphere) = elbow_blocked();
+        let mut poses = vec![Isometry3::identity(); scene.robot.num_links()];
+        let far = |q: &[f64]| joint_distance(q, &start);
         let mut nearer = 0;
         for seed in 0..8 {
             let mut goal = |nearest| {
@@ -609,24 +619,10 @@ mod tests {
     /// than with restarts drawn over the whole joint range, and stays clear and at the target.
     #[test]
     fn restarts_near_the_arm_find_nearer_goals() {
-        let mut scene = Scene::paper(0.0);
+        let (mut scene, target, start, sphere) = elbow_blocked();
         scene.config.goal_nearest = true;
-        let target = Vector3::from(ArmEnvConfig::paper().target_m);
-        let start = vec![0.3, 0.4, 0.0, -1.0, 0.0, 0.8, 0.0];
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let q0 = scene
-            .planning()
-            .goal_configuration(&target, &start, &[], &mut rng)
-            .unwrap();
         let mut poses = vec![Isometry3::identity(); scene.robot.num_links()];
-        scene.robot.fk(&q0, &mut poses).unwrap();
-        let sphere = [Sphere::new(Point3::from(poses[4].translation.vector), 0.08)];
-        let far = |q: &[f64]| {
-            q.iter()
-                .zip(&start)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max)
-        };
+        let far = |q: &[f64]| joint_distance(q, &start);
         let (mut uniform, mut local) = (0.0, 0.0);
         for seed in 0..8 {
             let mut goal = |spread| {
