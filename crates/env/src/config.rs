@@ -1229,7 +1229,6 @@ impl std::fmt::Display for Range {
     }
 }
 
-/// `v` is finite and in `range`.
 /// The safety layer's settings in range (`safety.*`): influence, gain and buffer in
 /// `[0, 10]`, `[0, 1000]` and `[0, 10]`, alpha in `[0, 10,000]` 1/s.
 pub(crate) fn check_safety(s: &crate::SafetyConfig) -> Result<()> {
@@ -1243,6 +1242,7 @@ pub(crate) fn check_safety(s: &crate::SafetyConfig) -> Result<()> {
     check("safety.buffer_m", s.buffer_m, Range::closed(0.0, 10.0))
 }
 
+/// `v` is finite and in `range`.
 fn check(field: &'static str, v: f64, range: Range) -> Result<()> {
     if range.contains(v) {
         Ok(())

@@ -66,8 +66,8 @@ pub struct SafetyConfig {
     /// Spheres nearer than this (signed distance) act on the command, m, in `[0, 10]`. Default
     /// 0.15.
     pub influence_m: f64,
-    /// Potential field: gain of the repulsive speed, m³/s, in `[0, 1000]`. Default 0.002 (0.13 m/s at 5 cm,
-    /// 0.5 m/s at 3 cm, within the default influence).
+    /// Potential field: gain of the repulsive speed, m³/s, in `[0, 1000]`. Default 0.002
+    /// (0.13 m/s at 5 cm, 0.5 m/s at 3 cm, within the default influence).
     pub gain: f64,
     /// Control barrier: how fast a barrier may fall relative to its value, 1/s, in `[0, 10,000]`.
     /// Default 4.

@@ -94,7 +94,8 @@ pub struct BaselineRow {
 }
 
 /// The scene and policy of baseline `name` on `scene` (whose re-plan period it keeps; a scene
-/// without one re-plans every 0.25 s); a shield takes the scene's `safety` settings but its kind.
+/// without one re-plans every 0.25 s); a shield takes the scene's `safety` settings but its kind,
+/// and the env then applies none of its own.
 pub fn baseline_setup(name: &str, scene: &ArmEnvConfig) -> Result<(ArmEnvConfig, ScriptedPolicy)> {
     let mut c = scene.clone();
     let period = if c.guidance.replan_period_s > 0.0 {
@@ -152,6 +153,10 @@ pub fn baseline_setup(name: &str, scene: &ArmEnvConfig) -> Result<(ArmEnvConfig,
             )));
         }
     };
+    // a shield filters the tracker's command itself: the env does not filter it again
+    if matches!(policy, ScriptedPolicy::SafeReference(_)) {
+        c.safety.kind = SafetyKind::None;
+    }
     Ok((c, policy))
 }
 
@@ -259,6 +264,20 @@ mod tests {
             policy,
             ScriptedPolicy::SafeReference(SafetyConfig {
                 kind: SafetyKind::Cbf,
+                ..
+            })
+        ));
+        // a scene's own safety settings reach the shield, and the env filters nothing again
+        let mut relaxed = scene.clone();
+        relaxed.safety.kind = SafetyKind::Cbf;
+        relaxed.safety.fallback = veer_env::CbfFallback::Relaxed;
+        let (config, policy) = baseline_setup("spacetime_cbf", &relaxed).unwrap();
+        assert_eq!(config.safety.kind, SafetyKind::None);
+        assert!(matches!(
+            policy,
+            ScriptedPolicy::SafeReference(SafetyConfig {
+                kind: SafetyKind::Cbf,
+                fallback: veer_env::CbfFallback::Relaxed,
                 ..
             })
         ));
